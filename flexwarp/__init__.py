@@ -1,0 +1,1 @@
+"""flexwarp: batched flexible-manipulator simulation on Warp."""

@@ -1,0 +1,1 @@
+"""Warp kernels of flexwarp (imported as ``flexwarp.kernels``)."""
