@@ -1,0 +1,481 @@
+"""Scene builder: bodies, beams, joints and drives of one instance -> finalize -> batched Model, State.
+
+Follows newton's builder -> finalize -> step. A heterogeneous batch is built from several builders with
+the same topology (`finalize_batch`); parameters identical across instances are stored once (`*` = 1).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from flexwarp import se3np
+from flexwarp.errors import InputError
+from flexwarp.model import INERTIA_MODES, JOINT_TYPES, WARP_DTYPES, Model, State
+from flexwarp.sections import Material, Section
+
+DRIVE_KINDS = {"passive": 0, "rest_to_rest": 1, "constant_velocity": 2, "sine": 3, "spinup": 4, "target": 5}
+
+# joint axes A (columns in [U; W] order, joint axis = local z of the joint frame), formulation Sec. 4.1
+def joint_axes(kind: str, pitch: float = 0.0) -> np.ndarray:
+    cols = {
+        "rigid": [],
+        "revolute": [[0, 0, 0, 0, 0, 1]],
+        "prismatic": [[0, 0, 1, 0, 0, 0]],
+        "screw": [[0, 0, pitch, 0, 0, 1]],
+        "cylindrical": [[0, 0, 1, 0, 0, 0], [0, 0, 0, 0, 0, 1]],
+        "planar": [[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1]],
+        "spherical": [[0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 1, 0], [0, 0, 0, 0, 0, 1]],
+    }[kind]
+    a = np.zeros((6, 3))
+    for c, col in enumerate(cols):
+        a[:, c] = col
+    return a
+
+
+@dataclass
+class Drive:
+    """Prescribed joint motion q(t) per coordinate. kind: rest_to_rest (q0 + amp (t/T - sin(2 pi t/T)/2 pi),
+    held after T), constant_velocity (q0 + rate t), sine (q0 + amp sin(rate t + phase)), spinup (Simo-Vu-Quoc,
+    amp = final rate, duration = T_s), target (q, qdot, qddot written each step into State.drive_target)."""
+
+    kind: str
+    q0: float = 0.0
+    amplitude: float = 0.0
+    duration: float = 1.0
+    phase: float = 0.0
+
+    def __post_init__(self):
+        if self.kind not in DRIVE_KINDS or self.kind == "passive":
+            raise InputError(f"drive.kind must be one of {sorted(k for k in DRIVE_KINDS if k != 'passive')}, got {self.kind!r}")
+        for name in ("q0", "amplitude", "duration", "phase"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
+                raise InputError(f"drive.{name} must be a finite number, got {v!r}")
+        if self.kind in ("rest_to_rest", "spinup") and self.duration <= 0:
+            raise InputError(f"drive.duration must be > 0 for kind {self.kind!r}, got {self.duration!r}")
+
+    @staticmethod
+    def rest_to_rest(amplitude, duration, q0=0.0):
+        return Drive("rest_to_rest", q0, amplitude, duration)
+
+    @staticmethod
+    def constant_velocity(rate, q0=0.0):
+        return Drive("constant_velocity", q0, 0.0, rate)
+
+    @staticmethod
+    def sine(amplitude, rate, phase=0.0, q0=0.0):
+        return Drive("sine", q0, amplitude, rate, phase)
+
+    @staticmethod
+    def spinup(final_rate, duration, q0=0.0):
+        return Drive("spinup", q0, final_rate, duration)
+
+    @staticmethod
+    def target(q0=0.0):
+        return Drive("target", q0)
+
+    def params(self):
+        return np.array([self.q0, self.amplitude, self.duration, self.phase])
+
+    def initial(self):
+        """q, qdot at t = 0 (NumPy mirror of kernels.assembly.drive_eval)."""
+        if self.kind == "constant_velocity":
+            return self.q0, self.duration
+        if self.kind == "sine":
+            return self.q0 + self.amplitude * math.sin(self.phase), self.amplitude * self.duration * math.cos(self.phase)
+        return self.q0, 0.0
+
+
+@dataclass
+class Beam:
+    """Handle of a beam added to a builder: node and element indices along the beam."""
+
+    nodes: list
+    elements: list
+    name: str
+
+    @property
+    def first(self):
+        return self.nodes[0]
+
+    @property
+    def last(self):
+        return self.nodes[-1]
+
+
+def _vec(field_name, value, n=3):
+    try:
+        a = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"{field_name} must be {n} numbers, got {value!r}") from None
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise InputError(f"{field_name} must be {n} finite numbers, got {value!r}")
+    return a
+
+
+def frame_from_axis(axis, position, ref=None) -> np.ndarray:
+    """4x4 frame at position with local z along axis (x chosen from ref, default world x or y)."""
+    z = _vec("joint.axis", axis)
+    nz = np.linalg.norm(z)
+    if nz < 1e-12:
+        raise InputError(f"joint.axis must be a non-zero vector, got {list(axis)}")
+    z = z / nz
+    r = np.array([1.0, 0, 0]) if ref is None else np.asarray(ref, float)
+    if abs(np.dot(r, z)) > 0.9:
+        r = np.array([0.0, 1, 0])
+    x = r - np.dot(r, z) * z
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return se3np.make(np.column_stack([x, y, z]), _vec("joint.position", position))
+
+
+def beam_frame(direction, normal=None) -> np.ndarray:
+    """Rotation with local x along direction and local z as close as possible to `normal` (default world z)."""
+    x = direction / np.linalg.norm(direction)
+    n = np.array([0.0, 0, 1]) if normal is None else _vec("beam.normal", normal)
+    if abs(np.dot(n, x)) > 0.99 * np.linalg.norm(n):
+        n = np.array([0.0, 1, 0]) if abs(x[1]) < 0.9 else np.array([1.0, 0, 0])
+    z = n - np.dot(n, x) * x
+    z /= np.linalg.norm(z)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+class SceneBuilder:
+    """Builds one manipulator instance.
+
+    Args:
+      gravity: gravitational acceleration in the inertial frame [m/s^2].
+      inertia: beam inertia, "lumped" (default: node masses (L_e/2) M_cs, exact nodal gyroscopic terms) or
+        "consistent" (configuration-dependent M(d), Sonneville et al. 2014; formulation Sec. 2.4).
+    """
+
+    def __init__(self, gravity=(0.0, 0.0, -9.81), inertia: str = "lumped"):
+        if inertia not in INERTIA_MODES:
+            raise InputError(f"inertia must be one of {INERTIA_MODES}, got {inertia!r}")
+        self.gravity = _vec("gravity", gravity)
+        self.inertia = inertia
+        self.node_pose: list[np.ndarray] = []
+        self.node_vel: list[np.ndarray] = []
+        self.node_mass: list[np.ndarray] = []
+        self.node_load: list[np.ndarray] = []
+        self.node_names: list[str] = []
+        self.elements: list[dict] = []
+        self.joints: list[dict] = []
+
+    # ---- nodes and bodies ----
+    def add_node(self, pose=None, name=None) -> int:
+        h = np.eye(4) if pose is None else np.asarray(pose, dtype=np.float64)
+        if h.shape != (4, 4) or not np.all(np.isfinite(h)) or not np.allclose(h[:3, :3] @ h[:3, :3].T, np.eye(3), atol=1e-9):
+            raise InputError(f"node pose must be a finite 4x4 rigid transform, got {pose!r}")
+        self.node_pose.append(h.copy())
+        self.node_vel.append(np.zeros(6))
+        self.node_mass.append(np.zeros((6, 6)))
+        self.node_load.append(np.zeros(6))
+        self.node_names.append(name or f"node{len(self.node_pose) - 1}")
+        return len(self.node_pose) - 1
+
+    def add_body(self, mass, inertia, position=(0, 0, 0), rotation=None, name=None) -> int:
+        """Rigid body as one node at its centre of mass. inertia: 3x3 (or 3 principal values) about the COM,
+        body frame [kg m^2]; rotation: 3x3 body-to-inertial rotation."""
+        rot = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64)
+        node = self.add_node(se3np.make(rot, _vec("body.position", position)), name)
+        self.add_mass(node, mass, inertia)
+        return node
+
+    def add_mass(self, node, mass, inertia=None, offset=(0.0, 0.0, 0.0)):
+        """Adds a rigid mass to a node: COM at `offset` in the node frame [m], inertia about its COM [kg m^2]."""
+        self._check_node("mass.node", node)
+        m = float(mass)
+        if not (math.isfinite(m) and m > 0):
+            raise InputError(f"mass.mass must be a positive finite number, got {mass!r}")
+        j = np.zeros((3, 3)) if inertia is None else np.asarray(inertia, dtype=np.float64)
+        if j.shape == (3,):
+            j = np.diag(j)
+        if j.shape != (3, 3) or not np.all(np.isfinite(j)) or np.any(np.linalg.eigvalsh(0.5 * (j + j.T)) < 0):
+            raise InputError(f"mass.inertia must be a positive semi-definite 3x3 matrix or 3 values, got {inertia!r}")
+        c = se3np.skew(_vec("mass.offset", offset))
+        m6 = np.zeros((6, 6))
+        m6[:3, :3] = m * np.eye(3)
+        m6[:3, 3:] = -m * c
+        m6[3:, :3] = m * c
+        m6[3:, 3:] = j - m * c @ c
+        self.node_mass[node] += m6
+
+    def add_load(self, node, force=(0, 0, 0), moment=(0, 0, 0)):
+        """Dead load at a node in the inertial frame [N, N m], scaled by State.load_factor."""
+        self._check_node("load.node", node)
+        self.node_load[node] += np.concatenate([_vec("load.force", force), _vec("load.moment", moment)])
+
+    def set_velocity(self, node, twist):
+        """Body-frame twist [u; w] of a node [m/s, rad/s]."""
+        self._check_node("velocity.node", node)
+        self.node_vel[node] = _vec("velocity", twist, 6)
+
+    def set_rotation_about(self, omega, point=(0, 0, 0), nodes=None):
+        """Gives nodes the velocity of a rigid rotation omega [rad/s] (inertial) about `point`."""
+        w = _vec("omega", omega)
+        p0 = _vec("point", point)
+        for i in range(len(self.node_pose)) if nodes is None else nodes:
+            r, p = self.node_pose[i][:3, :3], self.node_pose[i][:3, 3]
+            self.node_vel[i] = np.concatenate([r.T @ np.cross(w, p - p0), r.T @ w])
+
+    # ---- beams ----
+    def add_beam(self, start, end, elements, section: Section, material: Material | None, normal=None,
+                 start_node=None, end_node=None, name=None) -> Beam:
+        """Straight beam of `elements` two-node SE(3) elements from start to end [m]. start_node/end_node reuse
+        existing nodes (their frames must have local x along the beam)."""
+        p0 = _vec("beam.start", start)
+        p1 = _vec("beam.end", end)
+        if not (isinstance(elements, (int, np.integer)) and elements >= 1):
+            raise InputError(f"beam.elements must be an integer >= 1, got {elements!r}")
+        length = np.linalg.norm(p1 - p0)
+        if length <= 0:
+            raise InputError(f"beam length must be > 0 (start {list(p0)} == end {list(p1)})")
+        rot = beam_frame(p1 - p0, normal)
+        poses = [se3np.make(rot, p0 + (p1 - p0) * k / elements) for k in range(elements + 1)]
+        return self.add_beam_from_poses(poses, section, material, start_node, end_node, name)
+
+    def add_beam_from_poses(self, poses, section: Section, material: Material | None, start_node=None,
+                            end_node=None, name=None) -> Beam:
+        """Beam through given node frames (curved reference allowed); element reference d0 = log(H_A^-1 H_B)."""
+        if section.user_stiffness is None and material is None:
+            raise InputError("beam.material is required for a geometric section")
+        kcs = section.stiffness(material)
+        mcs = section.mass(material)
+        nodes = []
+        for k, h in enumerate(poses):
+            if k == 0 and start_node is not None:
+                self._check_node("beam.start_node", start_node)
+                nodes.append(start_node)
+            elif k == len(poses) - 1 and end_node is not None:
+                self._check_node("beam.end_node", end_node)
+                nodes.append(end_node)
+            else:
+                nodes.append(self.add_node(h, f"{name or 'beam'}.{k}"))
+        elems = []
+        for a, b in zip(nodes[:-1], nodes[1:]):
+            d0 = se3np.log(se3np.inv(self.node_pose[a]) @ self.node_pose[b])
+            length = float(np.linalg.norm(d0[:3]))
+            if length <= 0:
+                raise InputError(f"beam element {len(self.elements)} has zero length")
+            if self.inertia == "lumped":
+                for n in (a, b):
+                    self.node_mass[n] += 0.5 * length * mcs
+            self.elements.append(dict(nodes=(a, b), length=length, d0=d0, stiffness=kcs, mass=mcs))
+            elems.append(len(self.elements) - 1)
+        return Beam(nodes, elems, name or f"beam{len(self.elements)}")
+
+    # ---- joints ----
+    def add_joint(self, kind, parent, child, position=None, axis=(0, 0, 1), frame=None, pitch=0.0, drive=None,
+                  damping=0.0, q_init=None, name=None) -> int:
+        """Low pair between node `parent` (None = ground) and node `child`. The joint frame (world pose at the
+        initial configuration) is `frame`, or built at `position` with local z along `axis`. drive: a Drive (or a
+        list, one per coordinate) for a driven joint; damping: viscous damping of passive coordinates."""
+        if kind not in JOINT_TYPES:
+            raise InputError(f"joint.type must be one of {JOINT_TYPES}, got {kind!r}")
+        if parent is not None:
+            self._check_node("joint.parent", parent)
+        self._check_node("joint.child", child)
+        if parent == child:
+            raise InputError(f"joint.parent and joint.child are the same node ({child})")
+        if frame is None:
+            if position is None:
+                position = self.node_pose[child][:3, 3]
+            frame = frame_from_axis(axis, position)
+        frame = np.asarray(frame, dtype=np.float64)
+        if not (isinstance(pitch, (int, float)) and math.isfinite(pitch)):
+            raise InputError(f"joint.pitch must be a finite number, got {pitch!r}")
+        axes = joint_axes(kind, float(pitch))
+        k = int(np.count_nonzero(np.any(axes != 0, axis=0))) if kind != "screw" else 1
+        k = {"rigid": 0, "revolute": 1, "prismatic": 1, "screw": 1, "cylindrical": 2, "planar": 3, "spherical": 3}[kind]
+        drives = None
+        if drive is not None:
+            if k == 0:
+                raise InputError("joint.drive: a rigid joint has no coordinate to drive")
+            drives = list(drive) if isinstance(drive, (list, tuple)) else [drive] * k
+            if len(drives) != k or len({d.kind for d in drives}) != 1:
+                raise InputError(f"joint.drive: give one Drive or {k} Drives of the same kind for a {kind} joint")
+        q0 = np.zeros(3)
+        qd0 = np.zeros(3)
+        if drives is not None:
+            for c, d in enumerate(drives):
+                q0[c], qd0[c] = d.initial()
+        elif q_init is not None:
+            q0[:k] = _vec("joint.q_init", q_init, k)
+        damp = np.zeros(3)
+        damp[:k] = damping
+        if np.any(damp < 0) or not np.all(np.isfinite(damp)):
+            raise InputError(f"joint.damping must be >= 0, got {damping!r}")
+        hp = np.eye(4) if parent is None else self.node_pose[parent]
+        ca = se3np.inv(hp) @ frame
+        # joint frame on the child at the initial coordinate: H_JB = H_JA exp(A q0)
+        cb = se3np.inv(self.node_pose[child]) @ frame @ se3np.exp(axes @ q0)
+        dp = np.zeros((3, 4))
+        if drives is not None:
+            for c, d in enumerate(drives):
+                dp[c] = d.params()
+        self.joints.append(dict(kind=kind, parent=-1 if parent is None else parent, child=child, k=k, axes=axes,
+                                ca=ca, cb=cb, damping=damp, drive=DRIVE_KINDS[drives[0].kind] if drives else 0,
+                                drive_params=dp, q0=q0, qd0=qd0, name=name or f"joint{len(self.joints)}"))
+        return len(self.joints) - 1
+
+    def _check_node(self, field_name, node):
+        if not (isinstance(node, (int, np.integer)) and 0 <= node < len(self.node_pose)):
+            raise InputError(f"{field_name} must name an existing node (0..{len(self.node_pose) - 1}), got {node!r}")
+
+    # ---- finalize ----
+    def validate(self):
+        nn = len(self.node_pose)
+        if nn == 0:
+            raise InputError("scene has no nodes")
+        attached = set()
+        for e in self.elements:
+            attached.update(e["nodes"])
+        for j in self.joints:
+            attached.update([j["parent"], j["child"]])
+        for i in range(nn):
+            m = self.node_mass[i]
+            if i not in attached and m[0, 0] <= 0:
+                raise InputError(f"node {self.node_names[i]!r} has no mass and is attached to nothing")
+        # every node must carry mass in some direction unless the consistent beam inertia provides it
+        if self.inertia == "lumped":
+            for i in range(nn):
+                if self.node_mass[i][0, 0] <= 0 and not any(i in e["nodes"] for e in self.elements):
+                    joined = [j for j in self.joints if i in (j["parent"], j["child"])]
+                    if not joined:
+                        raise InputError(f"node {self.node_names[i]!r} is massless")
+
+    def instance_arrays(self) -> dict:
+        """NumPy parameters of this instance, each with a leading instance axis of 1."""
+        self.validate()
+        ne, nj = len(self.elements), len(self.joints)
+
+        def stack(items, shape):
+            a = np.zeros((1, max(len(items), 1)) + shape)
+            for i, x in enumerate(items):
+                a[0, i] = x
+            return a
+
+        dp = np.zeros((1, max(3 * nj, 1), 4))
+        for j, jt in enumerate(self.joints):
+            dp[0, 3 * j : 3 * j + 3] = jt["drive_params"]
+        return dict(
+            elem_length=stack([e["length"] for e in self.elements], ()),
+            elem_d0=stack([e["d0"] for e in self.elements], (6,)),
+            elem_stiffness=stack([e["stiffness"] for e in self.elements], (6, 6)),
+            elem_mass=stack([e["mass"] for e in self.elements], (6, 6)),
+            node_mass=stack(self.node_mass, (6, 6)),
+            node_load=stack(self.node_load, (6,)),
+            joint_frame_parent=stack([j["ca"] for j in self.joints], (4, 4)),
+            joint_frame_child=stack([j["cb"] for j in self.joints], (4, 4)),
+            joint_axes=stack([j["axes"] for j in self.joints], (6, 3)),
+            joint_damping=stack([j["damping"] for j in self.joints], (3,)),
+            drive_params=dp,
+        )
+
+    def topology(self) -> dict:
+        adr, coord_adr = 0, []
+        for j in self.joints:
+            if j["drive"] == 0 and j["k"] > 0:
+                coord_adr.append(adr)
+                adr += j["k"]
+            else:
+                coord_adr.append(-1)
+        return dict(
+            n_node=len(self.node_pose), n_elem=len(self.elements), n_joint=len(self.joints), n_jcoord=adr,
+            elem_node=[e["nodes"] for e in self.elements],
+            joint_type=[JOINT_TYPES.index(j["kind"]) for j in self.joints],
+            joint_parent=[j["parent"] for j in self.joints], joint_child=[j["child"] for j in self.joints],
+            joint_ncoord=[j["k"] for j in self.joints], joint_coord_adr=coord_adr,
+            joint_drive=[j["drive"] for j in self.joints], inertia=self.inertia, gravity=tuple(self.gravity),
+        )
+
+    def initial_state_arrays(self) -> dict:
+        topo = self.topology()
+        nq = 6 * topo["n_node"] + topo["n_jcoord"]
+        v = np.zeros(nq)
+        for i, vel in enumerate(self.node_vel):
+            v[6 * i : 6 * i + 6] = vel
+        q = np.zeros(max(topo["n_jcoord"], 1))
+        for j, adr in zip(self.joints, topo["joint_coord_adr"]):
+            if adr >= 0:
+                q[adr : adr + j["k"]] = j["q0"][: j["k"]]
+                v[6 * topo["n_node"] + adr : 6 * topo["n_node"] + adr + j["k"]] = j["qd0"][: j["k"]]
+        dt = np.zeros((max(3 * len(self.joints), 1), 3))
+        for j, jt in enumerate(self.joints):
+            if jt["drive"] == DRIVE_KINDS["target"]:
+                dt[3 * j : 3 * j + 3, 0] = jt["q0"]
+        return dict(pose=np.array(self.node_pose), q=q, v=v, drive_target=dt)
+
+    def finalize(self, batch: int = 1, device: str = "cpu"):
+        """Model and State for `batch` copies of this instance (parameters stored once)."""
+        if not (isinstance(batch, (int, np.integer)) and batch >= 1):
+            raise InputError(f"batch must be an integer >= 1, got {batch!r}")
+        return finalize_batch([self], device=device, batch=batch)
+
+
+def finalize_batch(builders, device: str = "cpu", batch: int | None = None):
+    """Model and State from one builder per instance (same topology; parameters may differ). With a single
+    builder and `batch`, the instance is replicated."""
+    if not builders:
+        raise InputError("finalize_batch needs at least one builder")
+    topo = builders[0].topology()
+    for i, b in enumerate(builders[1:], 1):
+        if b.topology() != topo:
+            raise InputError(f"builder {i} has a different topology (nodes, elements, joints, drives) from builder 0")
+    nb = batch if batch is not None else len(builders)
+    if len(builders) not in (1, nb):
+        raise InputError(f"got {len(builders)} builders for batch {nb}")
+    params = [b.instance_arrays() for b in builders]
+    arrays = {}
+    for name, dtype in WARP_DTYPES.items():
+        vals = [p[name] for p in params]
+        a = vals[0] if all(np.array_equal(vals[0], v) for v in vals[1:]) else np.concatenate(vals, axis=0)
+        arrays[name] = wp.array(a, dtype=dtype, device=device)
+
+    def iarr(x, shape=None):
+        x = np.asarray(x, dtype=np.int32)
+        if x.size == 0:
+            x = np.zeros(shape or (1,), dtype=np.int32)
+        return wp.array(x, dtype=int, device=device)
+
+    model = Model(
+        batch=nb, n_node=topo["n_node"], n_elem=topo["n_elem"], n_joint=topo["n_joint"], n_jcoord=topo["n_jcoord"],
+        inertia=topo["inertia"], gravity=np.array(topo["gravity"]), device=device,
+        elem_node=iarr(topo["elem_node"], (1, 2)) if topo["n_elem"] else wp.zeros((1, 2), dtype=int, device=device),
+        joint_type=iarr(topo["joint_type"]), joint_parent=iarr(topo["joint_parent"]), joint_child=iarr(topo["joint_child"]),
+        joint_ncoord=iarr(topo["joint_ncoord"]), joint_coord_adr=iarr(topo["joint_coord_adr"]),
+        joint_drive=iarr(topo["joint_drive"]),
+        names=dict(nodes=builders[0].node_names, joints=[j["name"] for j in builders[0].joints]),
+        **arrays,
+    )
+    states = [b.initial_state_arrays() for b in builders]
+    if len(states) == 1:
+        states = states * nb
+    st = {k: np.stack([s[k] for s in states]) for k in states[0]}
+    state = make_state(model, device)
+    state.pose.assign(wp.array(st["pose"], dtype=wp.mat44d, device=device))
+    state.q.assign(wp.array(st["q"], dtype=wp.float64, device=device))
+    state.v.assign(wp.array(st["v"], dtype=wp.float64, device=device))
+    state.drive_target.assign(wp.array(st["drive_target"], dtype=wp.vec3d, device=device))
+    return model, state
+
+
+def make_state(model: Model, device: str | None = None) -> State:
+    dev = device or model.device
+    b = model.batch
+    z = lambda *shape: wp.zeros(shape, dtype=wp.float64, device=dev)  # noqa: E731
+    return State(
+        pose=wp.zeros((b, model.n_node), dtype=wp.mat44d, device=dev),
+        q=z(b, max(model.n_jcoord, 1)), v=z(b, model.nq), vdot=z(b, model.nq), a=z(b, model.nq),
+        lam=z(b, max(model.nc, 1)), time=z(b),
+        status=wp.zeros(b, dtype=int, device=dev), frozen=wp.zeros(b, dtype=int, device=dev),
+        fail_time=wp.array(np.full(b, np.nan), dtype=wp.float64, device=dev),
+        newton_iters=wp.zeros(b, dtype=int, device=dev),
+        joint_force=z(b, max(model.n_jcoord, 1)),
+        drive_target=wp.zeros((b, max(3 * model.n_joint, 1)), dtype=wp.vec3d, device=dev),
+        load_factor=wp.array(np.ones(b), dtype=wp.float64, device=dev),
+    )

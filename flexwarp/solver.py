@@ -1,0 +1,234 @@
+"""Lie-group generalized-alpha integrator with Newton iterations on the scaled iteration matrix
+(Bruls, Cardona, Arnold 2012; formulation Sec. 4.3 and 5), and a static Newton solver with load stepping.
+
+Every launch covers the whole batch; each instance has its own convergence test and status flag. A failed
+instance is frozen at its last good state and never touches the others.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from flexwarp.errors import InputError
+from flexwarp.kernels import assembly, integrator
+from flexwarp.kernels.lie import mat66d
+from flexwarp.model import Model, State
+
+STATUS_NAMES = {0: "ok", 1: "newton did not converge", 2: "non-finite state", 3: "singular iteration matrix"}
+
+
+def alpha_coefficients(rho_inf: float):
+    """alpha_m = (2 rho - 1)/(rho + 1), alpha_f = rho/(rho + 1), gamma = 1/2 + alpha_f - alpha_m,
+    beta = (gamma + 1/2)^2 / 4 (Sec. 5.1)."""
+    am = (2 * rho_inf - 1) / (rho_inf + 1)
+    af = rho_inf / (rho_inf + 1)
+    gamma = 0.5 + af - am
+    beta = 0.25 * (gamma + 0.5) ** 2
+    return am, af, gamma, beta
+
+
+@dataclass
+class SolverOptions:
+    """dt: step [s]; rho_inf: spectral radius at infinity in [0, 1]; max_iter: Newton cap per step;
+    atol [m, rad] / rtol [-]: weighted increment test; scaled: Bottasso scaling of the iteration matrix."""
+
+    dt: float
+    rho_inf: float = 0.5
+    max_iter: int = 25
+    atol: float = 1e-10
+    rtol: float = 1e-8
+    scaled: bool = True
+
+    def __post_init__(self):
+        if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
+            raise InputError(f"dt must be a positive finite number, got {self.dt!r}")
+        if not (0.0 <= self.rho_inf <= 1.0):
+            raise InputError(f"rho_inf must lie in [0, 1], got {self.rho_inf!r}")
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
+            raise InputError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
+
+
+class Workspace:
+    """Scratch arrays of the Newton loop (kept out of State; allocated once)."""
+
+    def __init__(self, model: Model):
+        b, dev = model.batch, model.device
+        z = lambda *s: wp.zeros(s, dtype=wp.float64, device=dev)  # noqa: E731
+        self.pose = wp.zeros((b, model.n_node), dtype=wp.mat44d, device=dev)
+        self.tan = wp.array(np.tile(np.eye(6), (b, model.n_node, 1, 1)), dtype=mat66d, device=dev)
+        self.identity_tan = wp.clone(self.tan)
+        self.q = z(b, max(model.n_jcoord, 1))
+        self.v = z(b, model.nq)
+        self.vdot = z(b, model.nq)
+        self.a_star = z(b, model.nq)
+        self.dq = z(b, model.nq)
+        self.lam = z(b, max(model.nc, 1))
+        self.resid = z(b, model.n)
+        self.mat = z(b, model.n, model.n)
+        self.sol = z(b, model.n)
+        self.perm = wp.zeros((b, model.n), dtype=int, device=dev)
+        self.active = wp.zeros(b, dtype=int, device=dev)
+        self.status = wp.zeros(b, dtype=int, device=dev)
+        self.iters = wp.zeros(b, dtype=int, device=dev)
+        self.zeros_nq = z(b, model.nq)
+        self.zeros_lam = z(b, max(model.nc, 1))
+
+
+def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, lam, res_scale, k_scale, m_scale,
+             c_scale, time_offset=0.0, acc_level=0, fd_eps=2e-4):
+    """Residual (dynamic rows times res_scale) and iteration matrix of every active instance."""
+    dev = model.device
+    b = model.batch
+    f = wp.float64
+    wp.launch(integrator.clear, dim=(b, model.n), inputs=[ws.active], outputs=[ws.resid, ws.mat], device=dev)
+    g = wp.vec3d(*model.gravity)
+    if model.n_elem:
+        wp.launch(assembly.beam_elements, dim=(b, model.n_elem),
+                  inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, model.elem_mass,
+                          int(model.inertia == "consistent"), g, ws.active, pose, tan, f(res_scale), f(k_scale)],
+                  outputs=[ws.resid, ws.mat], device=dev)
+        if model.inertia == "consistent":
+            from flexwarp.kernels import inertia
+
+            wp.launch(inertia.beam_inertia_consistent, dim=(b, model.n_elem),
+                      inputs=[model.elem_node, model.elem_length, model.elem_mass, ws.active, pose, v, vdot,
+                              f(res_scale), f(m_scale), f(c_scale)],
+                      outputs=[ws.resid, ws.mat], device=dev)
+    wp.launch(assembly.nodes, dim=(b, model.n_node),
+              inputs=[model.node_mass, model.node_load, g, ws.active, pose, tan, v, vdot, state.load_factor,
+                      f(res_scale), f(k_scale), f(m_scale), f(c_scale)],
+              outputs=[ws.resid, ws.mat], device=dev)
+    if model.n_joint:
+        wp.launch(assembly.joints, dim=(b, model.n_joint),
+                  inputs=[model.joint_parent, model.joint_child, model.joint_ncoord, model.joint_coord_adr,
+                          model.joint_drive, model.joint_frame_parent, model.joint_frame_child, model.joint_axes,
+                          model.joint_damping, model.drive_params, model.n_node, model.nq, ws.active, pose, tan, q, v,
+                          lam, state.time, f(time_offset), state.joint_force, state.drive_target, f(res_scale),
+                          f(c_scale), acc_level, f(fd_eps)],
+                  outputs=[ws.resid, ws.mat], device=dev)
+
+
+def linear_solve(model: Model, ws: Workspace):
+    wp.launch(integrator.dense_lu_solve, dim=model.batch, inputs=[ws.active, ws.mat, ws.resid],
+              outputs=[ws.sol, ws.perm, ws.status], device=model.device)
+
+
+class GeneralizedAlpha:
+    """Lie-group generalized-alpha time integrator for a batched Model.
+
+    Usage: sim = GeneralizedAlpha(model, SolverOptions(dt=1e-2)); sim.initialize(state); sim.step(state).
+    """
+
+    def __init__(self, model: Model, options: SolverOptions):
+        self.model = model
+        self.options = options
+        self.ws = Workspace(model)
+        self.am, self.af, self.gamma, self.beta = alpha_coefficients(options.rho_inf)
+        h = options.dt
+        self.beta_p = (1 - self.am) / (h * h * self.beta * (1 - self.af))
+        self.gamma_p = self.gamma / (h * self.beta)
+        self.s = self.beta * h * h if options.scaled else 1.0
+
+    def initialize(self, state: State):
+        """Consistent initial accelerations and multipliers from [[M, B^T], [B, 0]] [vdot; lam] =
+        -[g; d2Phi/de2] (Sec. 5.2), a_0 = vdot_0."""
+        m, ws = self.model, self.ws
+        wp.copy(ws.active, wp.array(1 - state.frozen.numpy(), dtype=int, device=m.device))
+        ws.status.zero_()
+        wp.copy(state.vdot, ws.zeros_nq)
+        wp.copy(state.lam, ws.zeros_lam)
+        assemble(m, ws, state, state.pose, ws.identity_tan, state.q, state.v, state.vdot, state.lam,
+                 1.0, 0.0, 1.0, 0.0, acc_level=1)
+        linear_solve(m, ws)
+        wp.launch(integrator.newton_update, dim=(m.batch, m.n),
+                  inputs=[ws.active, ws.sol, wp.float64(1.0), wp.float64(1.0), wp.float64(0.0), wp.float64(1.0), m.nq],
+                  outputs=[ws.dq, ws.v, state.vdot, state.lam], device=m.device)
+        wp.copy(state.a, state.vdot)
+        self._flag_failures(state, ws.status)
+
+    def step(self, state: State):
+        """Advances every non-frozen instance by dt, in place."""
+        m, ws, o = self.model, self.ws, self.options
+        dev, b, f = m.device, m.batch, wp.float64
+        h = o.dt
+        wp.copy(ws.active, wp.array(1 - state.frozen.numpy(), dtype=int, device=dev))
+        ws.status.zero_()
+        wp.launch(integrator.predict, dim=(b, m.nq),
+                  inputs=[ws.active, state.v, state.vdot, state.a, f(h), f(self.am), f(self.af), f(self.gamma), f(self.beta)],
+                  outputs=[ws.v, ws.vdot, ws.a_star, ws.dq], device=dev)
+        wp.copy(ws.lam, state.lam)
+        wp.copy(ws.q, state.q)
+        self._configure(state)
+        for it in range(o.max_iter):
+            assemble(m, ws, state, ws.pose, ws.tan, ws.q, ws.v, ws.vdot, ws.lam, self.s, self.s,
+                     self.s * self.beta_p, self.s * self.gamma_p, time_offset=h)
+            linear_solve(m, ws)
+            wp.launch(integrator.newton_update, dim=(b, m.n),
+                      inputs=[ws.active, ws.sol, f(h), f(self.beta_p), f(self.gamma_p), f(1.0 / self.s), m.nq],
+                      outputs=[ws.dq, ws.v, ws.vdot, ws.lam], device=dev)
+            wp.launch(integrator.convergence, dim=b,
+                      inputs=[ws.sol, ws.dq, f(h), m.nq, f(o.atol), f(o.rtol), it, o.max_iter],
+                      outputs=[ws.active, ws.status, ws.iters], device=dev)
+            self._configure(state)
+            if not ws.active.numpy().any():
+                break
+        wp.launch(integrator.commit, dim=(b, m.n),
+                  inputs=[ws.status, ws.pose, ws.q, ws.v, ws.vdot, ws.a_star, ws.lam, state.frozen,
+                          f((1 - self.af) / (1 - self.am)), f(h), m.n_node, m.nq],
+                  outputs=[state.pose, state.q, state.v, state.vdot, state.a, state.lam, state.time], device=dev)
+        wp.copy(state.newton_iters, ws.iters)
+        self._flag_failures(state, ws.status)
+
+    def _configure(self, state):
+        m, ws = self.model, self.ws
+        wp.launch(integrator.configure, dim=(m.batch, m.n_node + m.n_jcoord),
+                  inputs=[ws.active, state.pose, state.q, ws.dq, wp.float64(self.options.dt), m.n_node],
+                  outputs=[ws.pose, ws.tan, ws.q], device=m.device)
+
+    def _flag_failures(self, state, status):
+        st = status.numpy()
+        bad = (st != 0) & (state.frozen.numpy() == 0)
+        if bad.any():
+            s = state.status.numpy().copy()
+            s[bad] = st[bad]
+            fr = state.frozen.numpy().copy()
+            fr[bad] = 1
+            ft = state.fail_time.numpy().copy()
+            ft[bad] = state.time.numpy()[bad] + self.options.dt
+            state.status.assign(s)
+            state.frozen.assign(fr)
+            state.fail_time.assign(ft)
+
+
+def solve_static(model: Model, state: State, load_steps: int = 1, max_iter: int = 50, tol: float = 1e-10,
+                 max_rotation: float = 0.3):
+    """Static equilibrium under gravity and node loads by Newton with load stepping (load_factor k/N) and an
+    increment limiter (Sec. 2.3 caveat). Returns the iterations used per load step; raises if not converged."""
+    ws = Workspace(model)
+    dev, b = model.device, model.batch
+    base = state.load_factor.numpy().copy()
+    iters = []
+    for k in range(1, load_steps + 1):
+        state.load_factor.assign(wp.array(base * k / load_steps, dtype=wp.float64, device=dev))
+        ws.active.fill_(1)
+        for it in range(max_iter):
+            assemble(model, ws, state, state.pose, ws.identity_tan, state.q, ws.zeros_nq, ws.zeros_nq, state.lam,
+                     1.0, 1.0, 0.0, 0.0)
+            linear_solve(model, ws)
+            sol = ws.sol.numpy()
+            done = np.max(np.abs(sol[:, : model.nq]), axis=1) < tol
+            wp.launch(integrator.static_update, dim=b,
+                      inputs=[ws.active, ws.sol, model.n_node, model.nq, wp.float64(max_rotation)],
+                      outputs=[state.pose, state.q, state.lam], device=dev)
+            if ws.status.numpy().any():
+                raise RuntimeError("static solve: singular iteration matrix")
+            ws.active.assign(wp.array((~done).astype(np.int32), dtype=int, device=dev))
+            if done.all():
+                break
+        else:
+            raise RuntimeError(f"static solve did not converge at load step {k}/{load_steps}")
+        iters.append(it + 1)
+    return iters

@@ -1,0 +1,392 @@
+"""Residual and iteration-matrix assembly for the Lie-group generalized-alpha Newton step.
+
+Every kernel covers the whole batch: dim = (batch, items). Dynamic rows are multiplied by the scale
+s = beta h^2 (formulation Sec. 4.3, D_L); multiplier columns are in scaled units y = s dlambda (D_R),
+so the constraint blocks B^T appear unscaled. Per-instance parameters have a leading dimension of 1 or
+batch and are read at [b % shape[0]].
+
+Coefficients passed to every kernel (host-computed, Sec. 5.1):
+  res_scale  s multiplying the dynamic residual rows
+  k_scale    multiplier of stiffness blocks K T   (s in dynamics, 1 in statics, 0 at initialisation)
+  m_scale    multiplier of mass blocks M          (s beta', 1 at initialisation, 0 in statics)
+  c_scale    multiplier of velocity tangents C_T  (s gamma', 0 at initialisation and in statics)
+"""
+import warp as wp
+
+from flexwarp.kernels import lie
+from flexwarp.kernels.lie import mat63d, mat66d, vec6d
+
+wp.set_module_options({"enable_backward": False})
+
+INERTIA_LUMPED = wp.constant(0)
+INERTIA_CONSISTENT = wp.constant(1)
+
+DRIVE_PASSIVE = wp.constant(0)
+DRIVE_REST_TO_REST = wp.constant(1)
+DRIVE_CONSTANT_VELOCITY = wp.constant(2)
+DRIVE_SINE = wp.constant(3)
+DRIVE_SPINUP = wp.constant(4)
+DRIVE_TARGET = wp.constant(5)
+
+TWO_PI = wp.constant(wp.float64(6.283185307179586))
+
+
+@wp.func
+def read6(x: wp.array2d(dtype=wp.float64), b: int, i0: int):
+    return vec6d(x[b, i0], x[b, i0 + 1], x[b, i0 + 2], x[b, i0 + 3], x[b, i0 + 4], x[b, i0 + 5])
+
+
+@wp.func
+def add6(x: wp.array2d(dtype=wp.float64), b: int, i0: int, v: vec6d):
+    for k in range(6):
+        wp.atomic_add(x, b, i0 + k, v[k])
+
+
+@wp.func
+def add_block(a: wp.array3d(dtype=wp.float64), b: int, r0: int, c0: int, m: mat66d):
+    for i in range(6):
+        for j in range(6):
+            wp.atomic_add(a, b, r0 + i, c0 + j, m[i, j])
+
+
+@wp.func
+def add_block_t(a: wp.array3d(dtype=wp.float64), b: int, r0: int, c0: int, m: mat66d):
+    """Adds m^T at (r0, c0)."""
+    for i in range(6):
+        for j in range(6):
+            wp.atomic_add(a, b, r0 + i, c0 + j, m[j, i])
+
+
+# ---------------------------------------------------------------------------------------------
+# Beam elements (Sec. 2)
+# ---------------------------------------------------------------------------------------------
+
+
+@wp.func
+def beam_stiffness(ha: wp.mat44d, hb: wp.mat44d, d0: vec6d, length: wp.float64, kcs: mat66d):
+    """Internal force f_int = P^T K eps and K_T = (1/L) P^T K P + [D(-d, f); D(d, f)] P (Sec. 2.3)."""
+    d = lie.se3_log(lie.se3_inv(ha) * hb)
+    eps = (d - d0) / length
+    f = kcs * eps
+    tinv = lie.se3_tan_inv(d)
+    tinv_m = tinv - lie.hat(d)  # T^{-1}(-d)
+    pa = -tinv_m
+    pb = tinv
+    fa = wp.transpose(pa) * f
+    fb = wp.transpose(pb) * f
+    da = lie.se3_tan_inv_t_deriv(-d, f)
+    db = lie.se3_tan_inv_t_deriv(d, f)
+    inv_l = lie.ONE / length
+    kpa = kcs * pa
+    kpb = kcs * pb
+    k_aa = inv_l * (wp.transpose(pa) * kpa) + da * pa
+    k_ab = inv_l * (wp.transpose(pa) * kpb) + da * pb
+    k_ba = inv_l * (wp.transpose(pb) * kpa) + db * pa
+    k_bb = inv_l * (wp.transpose(pb) * kpb) + db * pb
+    return d, fa, fb, k_aa, k_ab, k_ba, k_bb
+
+
+@wp.func
+def dead_load(r: wp.mat33d, fw: wp.vec3d, mw: wp.vec3d):
+    """Body-frame wrench of a spatial dead force/moment and its right-perturbation stiffness (residual sign)."""
+    rt = wp.transpose(r)
+    fb = rt * fw
+    mb = rt * mw
+    k = lie.blocks66(wp.mat33d(), -lie.skew(fb), wp.mat33d(), -lie.skew(mb))
+    return lie.twist(fb, mb), k
+
+
+@wp.kernel
+def beam_elements(
+    # Model:
+    elem_node: wp.array2d(dtype=int),
+    elem_length: wp.array2d(dtype=wp.float64),
+    elem_d0: wp.array2d(dtype=vec6d),
+    elem_stiffness: wp.array2d(dtype=mat66d),
+    elem_mass: wp.array2d(dtype=mat66d),
+    inertia_mode: int,
+    gravity: wp.vec3d,
+    # Solver in:
+    active_in: wp.array(dtype=int),
+    pose_in: wp.array2d(dtype=wp.mat44d),
+    tan_in: wp.array2d(dtype=mat66d),
+    res_scale: wp.float64,
+    k_scale: wp.float64,
+    # Out:
+    resid_out: wp.array2d(dtype=wp.float64),
+    mat_out: wp.array3d(dtype=wp.float64),
+):
+    b, e = wp.tid()
+    if active_in[b] == 0:
+        return
+    na = elem_node[e, 0]
+    nb = elem_node[e, 1]
+    length = elem_length[b % elem_length.shape[0], e]
+    d0 = elem_d0[b % elem_d0.shape[0], e]
+    kcs = elem_stiffness[b % elem_stiffness.shape[0], e]
+    ha = pose_in[b, na]
+    hb = pose_in[b, nb]
+    d, fa, fb, k_aa, k_ab, k_ba, k_bb = beam_stiffness(ha, hb, d0, length, kcs)
+    ta = tan_in[b, na]
+    tb = tan_in[b, nb]
+    ra = 6 * na
+    rb = 6 * nb
+    if inertia_mode == INERTIA_CONSISTENT:
+        # distributed gravity, lumped at the element ends (Sec. 2.5); lumped mode has it in node_mass
+        q = (lie.HALF * length * elem_mass[b % elem_mass.shape[0], e][0, 0]) * gravity
+        ga, kga = dead_load(lie.rot(ha), q, wp.vec3d())
+        gb, kgb = dead_load(lie.rot(hb), q, wp.vec3d())
+        fa = fa - ga
+        fb = fb - gb
+        k_aa = k_aa + kga
+        k_bb = k_bb + kgb
+    add6(resid_out, b, ra, res_scale * fa)
+    add6(resid_out, b, rb, res_scale * fb)
+    add_block(mat_out, b, ra, ra, k_scale * (k_aa * ta))
+    add_block(mat_out, b, ra, rb, k_scale * (k_ab * tb))
+    add_block(mat_out, b, rb, ra, k_scale * (k_ba * ta))
+    add_block(mat_out, b, rb, rb, k_scale * (k_bb * tb))
+
+
+# ---------------------------------------------------------------------------------------------
+# Nodes: body-frame mass (rigid bodies, lumped beam mass, payloads), gyroscopic forces, gravity,
+# dead loads (Sec. 3)
+# ---------------------------------------------------------------------------------------------
+
+
+@wp.func
+def node_dynamics(m6: mat66d, r: wp.mat33d, v: vec6d, vdot: vec6d, gravity: wp.vec3d):
+    """r = M vdot - hat(v)^T M v - f_g; C_T = -hat(v)^T M - check(M v); K_g (Sec. 3)."""
+    mv = m6 * v
+    hv_t = wp.transpose(lie.hat(v))
+    f = m6 * vdot - hv_t * mv
+    c_t = -(hv_t * m6) - lie.check(mv)
+    # gravity on a mass m with first moment m c (node frame): [m R^T g; (m c) x R^T g]
+    mass = m6[0, 0]
+    mc = wp.vec3d(m6[5, 1], m6[3, 2], m6[4, 0])  # unskew of the block M[3:6, 0:3] = (m c)~
+    gb = wp.transpose(r) * gravity
+    f = f - lie.twist(mass * gb, wp.cross(mc, gb))
+    sg = lie.skew(gb)
+    k = lie.blocks66(wp.mat33d(), -mass * sg, wp.mat33d(), -(lie.skew(mc) * sg))
+    return f, c_t, k
+
+
+@wp.kernel
+def nodes(
+    # Model:
+    node_mass: wp.array2d(dtype=mat66d),
+    node_load: wp.array2d(dtype=vec6d),
+    gravity: wp.vec3d,
+    # Solver in:
+    active_in: wp.array(dtype=int),
+    pose_in: wp.array2d(dtype=wp.mat44d),
+    tan_in: wp.array2d(dtype=mat66d),
+    v_in: wp.array2d(dtype=wp.float64),
+    vdot_in: wp.array2d(dtype=wp.float64),
+    load_factor_in: wp.array(dtype=wp.float64),
+    res_scale: wp.float64,
+    k_scale: wp.float64,
+    m_scale: wp.float64,
+    c_scale: wp.float64,
+    # Out:
+    resid_out: wp.array2d(dtype=wp.float64),
+    mat_out: wp.array3d(dtype=wp.float64),
+):
+    b, i = wp.tid()
+    if active_in[b] == 0:
+        return
+    r0 = 6 * i
+    m6 = node_mass[b % node_mass.shape[0], i]
+    h = pose_in[b, i]
+    rm = lie.rot(h)
+    f, c_t, k = node_dynamics(m6, rm, read6(v_in, b, r0), read6(vdot_in, b, r0), gravity)
+    load = node_load[b % node_load.shape[0], i] * load_factor_in[b]
+    fl, kl = dead_load(rm, lie.lin(load), lie.ang(load))
+    add6(resid_out, b, r0, res_scale * (f - fl))
+    add_block(mat_out, b, r0, r0, m_scale * m6 + c_scale * c_t + k_scale * ((k + kl) * tan_in[b, i]))
+
+
+# ---------------------------------------------------------------------------------------------
+# Joints: Phi = log(exp(-A q) C_A^{-1} H_A^{-1} H_B C_B) (Sec. 4.2) and driven coordinates
+# ---------------------------------------------------------------------------------------------
+
+
+@wp.func
+def drive_eval(kind: int, p: wp.vec4d, t: wp.float64, target: wp.vec3d):
+    """Prescribed coordinate q(t) and its first two derivatives. p = (q0, amplitude, duration/omega, phase)."""
+    q0 = p[0]
+    amp = p[1]
+    tt = p[2]
+    if kind == DRIVE_REST_TO_REST:
+        # q0 + amp (t/T - sin(2 pi t/T)/(2 pi)), held at q0 + amp after T
+        if t >= tt:
+            return q0 + amp, lie.ZERO, lie.ZERO
+        w = TWO_PI / tt
+        return q0 + amp * (t / tt - wp.sin(w * t) / TWO_PI), amp / tt * (lie.ONE - wp.cos(w * t)), amp / tt * w * wp.sin(w * t)
+    if kind == DRIVE_CONSTANT_VELOCITY:
+        return q0 + tt * t, tt, lie.ZERO
+    if kind == DRIVE_SINE:
+        arg = tt * t + p[3]
+        return q0 + amp * wp.sin(arg), amp * tt * wp.cos(arg), -amp * tt * tt * wp.sin(arg)
+    if kind == DRIVE_SPINUP:
+        # Simo & Vu-Quoc spin-up: omega_s = amp, T_s = tt (Sec. 6.4)
+        if t <= tt:
+            c = tt / TWO_PI
+            w = TWO_PI / tt
+            q = amp / tt * (lie.HALF * t * t + c * c * (wp.cos(w * t) - lie.ONE))
+            qd = amp / tt * (t - c * wp.sin(w * t))
+            qdd = amp / tt * (lie.ONE - wp.cos(w * t))
+            return q0 + q, qd, qdd
+        return q0 + amp * (t - lie.HALF * tt), amp, lie.ZERO
+    if kind == DRIVE_TARGET:
+        return target[0], target[1], target[2]
+    return lie.ZERO, lie.ZERO, lie.ZERO
+
+
+@wp.func
+def joint_coords(
+    kind: int, ncoord: int, adr: int, j: int, b: int, drive_params: wp.array2d(dtype=wp.vec4d), drive_target: wp.array2d(dtype=wp.vec3d),
+    q_in: wp.array2d(dtype=wp.float64), t: wp.float64,
+):
+    """Joint coordinates (q, qdot, qddot) as vec3d, from the unknowns (passive) or the drive."""
+    q = wp.vec3d()
+    qd = wp.vec3d()
+    qdd = wp.vec3d()
+    for c in range(ncoord):
+        if kind == DRIVE_PASSIVE:
+            q[c] = q_in[b, adr + c]
+        else:
+            a, ad, add = drive_eval(kind, drive_params[b % drive_params.shape[0], 3 * j + c], t, drive_target[b, 3 * j + c])
+            q[c] = a
+            qd[c] = ad
+            qdd[c] = add
+    return q, qd, qdd
+
+
+@wp.func
+def joint_residual(ha: wp.mat44d, ca: wp.mat44d, hb: wp.mat44d, cb: wp.mat44d, axes: mat63d, q: wp.vec3d):
+    """Phi and its right-trivialised gradient blocks (Sec. 4.2, general non-commuting form):
+    dPhi = T^{-1}(Phi)[-Ad_{X^-1} Ad_{C_A^-1} dh_A + Ad_{C_B^-1} dh_B - Ad_{X^-1} T(-A q) A dq]."""
+    x = lie.se3_inv(ca) * lie.se3_inv(ha) * hb * cb
+    aq = axes * q
+    g = lie.se3_exp(-aq) * x
+    phi = lie.se3_log(g)
+    tinv = lie.se3_tan_inv(phi)
+    ad_xinv = lie.adjoint(lie.se3_inv(x))
+    ba = -(tinv * (ad_xinv * lie.adjoint(lie.se3_inv(ca))))
+    bb = tinv * lie.adjoint(lie.se3_inv(cb))
+    bq = -(tinv * (ad_xinv * (lie.se3_tan(-aq) * axes)))
+    return phi, ba, bb, bq
+
+
+@wp.func
+def joint_phi(ha: wp.mat44d, ca: wp.mat44d, hb: wp.mat44d, cb: wp.mat44d, axes: mat63d, q: wp.vec3d):
+    x = lie.se3_inv(ca) * lie.se3_inv(ha) * hb * cb
+    return lie.se3_log(lie.se3_exp(-(axes * q)) * x)
+
+
+@wp.func
+def node_pose(pose: wp.array2d(dtype=wp.mat44d), b: int, i: int):
+    if i < 0:
+        return wp.identity(n=4, dtype=wp.float64)
+    return pose[b, i]
+
+
+@wp.kernel
+def joints(
+    # Model:
+    joint_parent: wp.array(dtype=int),
+    joint_child: wp.array(dtype=int),
+    joint_ncoord: wp.array(dtype=int),
+    joint_coord_adr: wp.array(dtype=int),
+    joint_drive: wp.array(dtype=int),
+    joint_frame_parent: wp.array2d(dtype=wp.mat44d),
+    joint_frame_child: wp.array2d(dtype=wp.mat44d),
+    joint_axes: wp.array2d(dtype=mat63d),
+    joint_damping: wp.array2d(dtype=wp.vec3d),
+    drive_params: wp.array2d(dtype=wp.vec4d),
+    n_node: int,
+    nq: int,
+    # Solver in:
+    active_in: wp.array(dtype=int),
+    pose_in: wp.array2d(dtype=wp.mat44d),
+    tan_in: wp.array2d(dtype=mat66d),
+    q_in: wp.array2d(dtype=wp.float64),
+    v_in: wp.array2d(dtype=wp.float64),
+    lam_in: wp.array2d(dtype=wp.float64),
+    time_in: wp.array(dtype=wp.float64),
+    time_offset: wp.float64,
+    joint_force_in: wp.array2d(dtype=wp.float64),
+    drive_target_in: wp.array2d(dtype=wp.vec3d),
+    res_scale: wp.float64,
+    c_scale: wp.float64,
+    acc_level: int,
+    fd_eps: wp.float64,
+    # Out:
+    resid_out: wp.array2d(dtype=wp.float64),
+    mat_out: wp.array3d(dtype=wp.float64),
+):
+    b, j = wp.tid()
+    if active_in[b] == 0:
+        return
+    pa = joint_parent[j]
+    pc = joint_child[j]
+    kind = joint_drive[j]
+    ncoord = joint_ncoord[j]
+    adr = joint_coord_adr[j]
+    nq_node = 6 * n_node
+    ca = joint_frame_parent[b % joint_frame_parent.shape[0], j]
+    cb = joint_frame_child[b % joint_frame_child.shape[0], j]
+    axes = joint_axes[b % joint_axes.shape[0], j]
+    t = time_in[b] + time_offset
+    q, qd, qdd = joint_coords(kind, ncoord, adr, j, b, drive_params, drive_target_in, q_in, t)
+    ha = node_pose(pose_in, b, pa)
+    hb = node_pose(pose_in, b, pc)
+    phi, ba, bb, bq = joint_residual(ha, ca, hb, cb, axes, q)
+    row = nq + 6 * j
+    lam = read6(lam_in, b, 6 * j)
+    if acc_level != 0:
+        # acceleration-level constraint for consistent initial conditions: B vdot + d2Phi/de2 = 0 along the
+        # path H exp(e v), q + e qdot + e^2/2 qddot (drives), evaluated by a central second difference
+        va = vec6d()
+        vb = vec6d()
+        qv = wp.vec3d()
+        if pa >= 0:
+            va = read6(v_in, b, 6 * pa)
+        if pc >= 0:
+            vb = read6(v_in, b, 6 * pc)
+        for c in range(ncoord):
+            if kind == DRIVE_PASSIVE:
+                qv[c] = v_in[b, nq_node + adr + c]
+            else:
+                qv[c] = qd[c]
+        e = fd_eps
+        qdd_drive = wp.vec3d()
+        if kind != DRIVE_PASSIVE:
+            qdd_drive = qdd
+        hh = lie.HALF * e * e
+        php = joint_phi(ha * lie.se3_exp(e * va), ca, hb * lie.se3_exp(e * vb), cb, axes, q + e * qv + hh * qdd_drive)
+        phm = joint_phi(ha * lie.se3_exp(-e * va), ca, hb * lie.se3_exp(-e * vb), cb, axes, q - e * qv + hh * qdd_drive)
+        phi = (php - lie.TWO * phi + phm) / (e * e)
+    for k in range(6):
+        resid_out[b, row + k] = phi[k]
+    if pa >= 0:
+        add6(resid_out, b, 6 * pa, res_scale * (wp.transpose(ba) * lam))
+        add_block_t(mat_out, b, 6 * pa, row, ba)
+        add_block(mat_out, b, row, 6 * pa, ba * tan_in[b, pa])
+    if pc >= 0:
+        add6(resid_out, b, 6 * pc, res_scale * (wp.transpose(bb) * lam))
+        add_block_t(mat_out, b, 6 * pc, row, bb)
+        add_block(mat_out, b, row, 6 * pc, bb * tan_in[b, pc])
+    if kind == DRIVE_PASSIVE:
+        damp = joint_damping[b % joint_damping.shape[0], j]
+        btl = wp.transpose(bq) * lam
+        for c in range(ncoord):
+            col = nq_node + adr + c
+            qdot = v_in[b, col]
+            # joint row: B_q^T lambda + c qdot - tau = 0
+            resid_out[b, col] = resid_out[b, col] + res_scale * (btl[c] + damp[c] * qdot - joint_force_in[b, adr + c])
+            mat_out[b, col, col] = mat_out[b, col, col] + c_scale * damp[c]
+            for k in range(6):
+                mat_out[b, col, row + k] = bq[k, c]
+                mat_out[b, row + k, col] = bq[k, c]

@@ -1,0 +1,292 @@
+"""Lie-group generalized-alpha step kernels (Bruls, Cardona, Arnold 2012; formulation Sec. 5.2) and the
+dense per-instance LU solve (reference path for any topology)."""
+import warp as wp
+
+from flexwarp.kernels import lie
+from flexwarp.kernels.lie import mat66d, vec6d
+
+wp.set_module_options({"enable_backward": False})
+
+STATUS_OK = wp.constant(0)
+STATUS_NOT_CONVERGED = wp.constant(1)
+STATUS_NONFINITE = wp.constant(2)
+STATUS_SINGULAR = wp.constant(3)
+
+
+@wp.kernel
+def predict(
+    # Solver in:
+    active_in: wp.array(dtype=int),
+    v_n_in: wp.array2d(dtype=wp.float64),
+    vdot_n_in: wp.array2d(dtype=wp.float64),
+    a_n_in: wp.array2d(dtype=wp.float64),
+    h: wp.float64,
+    alpha_m: wp.float64,
+    alpha_f: wp.float64,
+    gamma: wp.float64,
+    beta: wp.float64,
+    # Out:
+    v_out: wp.array2d(dtype=wp.float64),
+    vdot_out: wp.array2d(dtype=wp.float64),
+    a_star_out: wp.array2d(dtype=wp.float64),
+    dq_out: wp.array2d(dtype=wp.float64),
+):
+    """Step 1 of Sec. 5.2: vdot = 0, a* = (alpha_f vdot_n - alpha_m a_n)/(1 - alpha_m), v and Dq predictors."""
+    b, i = wp.tid()
+    if active_in[b] == 0:
+        return
+    an = a_n_in[b, i]
+    a = (alpha_f * vdot_n_in[b, i] - alpha_m * an) / (lie.ONE - alpha_m)
+    vn = v_n_in[b, i]
+    vdot_out[b, i] = lie.ZERO
+    a_star_out[b, i] = a
+    v_out[b, i] = vn + h * (lie.ONE - gamma) * an + h * gamma * a
+    dq_out[b, i] = vn + h * (lie.HALF - beta) * an + h * beta * a
+
+
+@wp.kernel
+def configure(
+    # Solver in:
+    active_in: wp.array(dtype=int),
+    pose_n_in: wp.array2d(dtype=wp.mat44d),
+    q_n_in: wp.array2d(dtype=wp.float64),
+    dq_in: wp.array2d(dtype=wp.float64),
+    h: wp.float64,
+    n_node: int,
+    # Out:
+    pose_out: wp.array2d(dtype=wp.mat44d),
+    tan_out: wp.array2d(dtype=mat66d),
+    q_out: wp.array2d(dtype=wp.float64),
+):
+    """q_{n+1} = q_n o exp(h Dq): H = H_n exp(h Dq_i), T_i = T_SE3(h Dq_i); vector coordinates q += h Dq."""
+    b, i = wp.tid()
+    if active_in[b] == 0:
+        return
+    if i < n_node:
+        r0 = 6 * i
+        x = h * vec6d(dq_in[b, r0], dq_in[b, r0 + 1], dq_in[b, r0 + 2], dq_in[b, r0 + 3], dq_in[b, r0 + 4], dq_in[b, r0 + 5])
+        pose_out[b, i] = pose_n_in[b, i] * lie.se3_exp(x)
+        tan_out[b, i] = lie.se3_tan(x)
+    else:
+        k = i - n_node
+        q_out[b, k] = q_n_in[b, k] + h * dq_in[b, 6 * n_node + k]
+
+
+@wp.kernel
+def clear(
+    active_in: wp.array(dtype=int),
+    resid_out: wp.array2d(dtype=wp.float64),
+    mat_out: wp.array3d(dtype=wp.float64),
+):
+    b, i = wp.tid()
+    if active_in[b] == 0:
+        return
+    resid_out[b, i] = lie.ZERO
+    for j in range(mat_out.shape[2]):
+        mat_out[b, i, j] = lie.ZERO
+
+
+@wp.kernel
+def dense_lu_solve(
+    # In:
+    active_in: wp.array(dtype=int),
+    mat_in: wp.array3d(dtype=wp.float64),
+    resid_in: wp.array2d(dtype=wp.float64),
+    # Out:
+    sol_out: wp.array2d(dtype=wp.float64),
+    perm_out: wp.array2d(dtype=int),
+    status_out: wp.array(dtype=int),
+):
+    """Solves mat x = -resid per instance by LU with partial pivoting (in place on mat)."""
+    b = wp.tid()
+    if active_in[b] == 0:
+        return
+    n = mat_in.shape[1]
+    a = mat_in
+    for i in range(n):
+        sol_out[b, i] = -resid_in[b, i]
+    for k in range(n):
+        p = int(k)
+        best = wp.abs(a[b, k, k])
+        for i in range(k + 1, n):
+            v = wp.abs(a[b, i, k])
+            if v > best:
+                best = v
+                p = i
+        if not (best > lie.ZERO) or not wp.isfinite(best):
+            status_out[b] = STATUS_SINGULAR
+            return
+        if p != k:
+            for j in range(n):
+                tmp = a[b, k, j]
+                a[b, k, j] = a[b, p, j]
+                a[b, p, j] = tmp
+            tmp = sol_out[b, k]
+            sol_out[b, k] = sol_out[b, p]
+            sol_out[b, p] = tmp
+        piv = a[b, k, k]
+        for i in range(k + 1, n):
+            f = a[b, i, k] / piv
+            if f != lie.ZERO:
+                a[b, i, k] = f
+                for j in range(k + 1, n):
+                    a[b, i, j] = a[b, i, j] - f * a[b, k, j]
+                sol_out[b, i] = sol_out[b, i] - f * sol_out[b, k]
+    for ii in range(n):
+        i = n - 1 - ii
+        s = sol_out[b, i]
+        for j in range(i + 1, n):
+            s = s - a[b, i, j] * sol_out[b, j]
+        sol_out[b, i] = s / a[b, i, i]
+
+
+@wp.kernel
+def newton_update(
+    # In:
+    active_in: wp.array(dtype=int),
+    sol_in: wp.array2d(dtype=wp.float64),
+    h: wp.float64,
+    beta_p: wp.float64,
+    gamma_p: wp.float64,
+    lam_scale: wp.float64,
+    nq: int,
+    # Out:
+    dq_out: wp.array2d(dtype=wp.float64),
+    v_out: wp.array2d(dtype=wp.float64),
+    vdot_out: wp.array2d(dtype=wp.float64),
+    lam_out: wp.array2d(dtype=wp.float64),
+):
+    """Dq += dx/h, v += gamma' dx, vdot += beta' dx, lambda += dy/s (Sec. 5.2, scaled unknowns Sec. 4.3)."""
+    b, i = wp.tid()
+    if active_in[b] == 0:
+        return
+    x = sol_in[b, i]
+    if i < nq:
+        dq_out[b, i] = dq_out[b, i] + x / h
+        v_out[b, i] = v_out[b, i] + gamma_p * x
+        vdot_out[b, i] = vdot_out[b, i] + beta_p * x
+    else:
+        lam_out[b, i - nq] = lam_out[b, i - nq] + x * lam_scale
+
+
+@wp.kernel
+def convergence(
+    # In:
+    sol_in: wp.array2d(dtype=wp.float64),
+    dq_in: wp.array2d(dtype=wp.float64),
+    h: wp.float64,
+    nq: int,
+    atol: wp.float64,
+    rtol: wp.float64,
+    iteration: int,
+    max_iter: int,
+    # In/out:
+    active_io: wp.array(dtype=int),
+    status_io: wp.array(dtype=int),
+    iters_io: wp.array(dtype=int),
+):
+    """Weighted increment norm sqrt(mean (dx_i / (atol + rtol |h Dq_i|))^2) < 1 (Arnold & Hante 2017)."""
+    b = wp.tid()
+    if active_io[b] == 0:
+        return
+    iters_io[b] = iteration + 1
+    if status_io[b] != STATUS_OK:
+        active_io[b] = 0
+        return
+    s = wp.float64(0.0)
+    finite = int(1)
+    for i in range(nq):
+        x = sol_in[b, i]
+        if not wp.isfinite(x):
+            finite = 0
+        w = x / (atol + rtol * wp.abs(h * dq_in[b, i]))
+        s = s + w * w
+    for i in range(nq, sol_in.shape[1]):
+        if not wp.isfinite(sol_in[b, i]):
+            finite = 0
+    if finite == 0:
+        status_io[b] = STATUS_NONFINITE
+        active_io[b] = 0
+        return
+    if wp.sqrt(s / wp.float64(nq)) < lie.ONE:
+        active_io[b] = 0
+    elif iteration + 1 >= max_iter:
+        status_io[b] = STATUS_NOT_CONVERGED
+        active_io[b] = 0
+
+
+@wp.kernel
+def commit(
+    # In:
+    status_in: wp.array(dtype=int),
+    pose_in: wp.array2d(dtype=wp.mat44d),
+    q_in: wp.array2d(dtype=wp.float64),
+    v_in: wp.array2d(dtype=wp.float64),
+    vdot_in: wp.array2d(dtype=wp.float64),
+    a_star_in: wp.array2d(dtype=wp.float64),
+    lam_in: wp.array2d(dtype=wp.float64),
+    frozen_in: wp.array(dtype=int),
+    a_coef: wp.float64,
+    h: wp.float64,
+    n_node: int,
+    nq: int,
+    # Out (state):
+    pose_out: wp.array2d(dtype=wp.mat44d),
+    q_out: wp.array2d(dtype=wp.float64),
+    v_out: wp.array2d(dtype=wp.float64),
+    vdot_out: wp.array2d(dtype=wp.float64),
+    a_out: wp.array2d(dtype=wp.float64),
+    lam_out: wp.array2d(dtype=wp.float64),
+    time_out: wp.array(dtype=wp.float64),
+):
+    """Accepts the converged iterate; a_{n+1} = a* + (1 - alpha_f)/(1 - alpha_m) vdot. Failed instances keep
+    their last good state and are frozen (contained) from then on. dim = (batch, nq + nc)."""
+    b, i = wp.tid()
+    if frozen_in[b] != 0 or status_in[b] != STATUS_OK:
+        return
+    if i < n_node:
+        pose_out[b, i] = pose_in[b, i]
+    if i < nq:
+        if i >= 6 * n_node:
+            q_out[b, i - 6 * n_node] = q_in[b, i - 6 * n_node]
+        v_out[b, i] = v_in[b, i]
+        vdot_out[b, i] = vdot_in[b, i]
+        a_out[b, i] = a_star_in[b, i] + a_coef * vdot_in[b, i]
+    else:
+        lam_out[b, i - nq] = lam_in[b, i - nq]
+    if i == 0:
+        time_out[b] = time_out[b] + h
+
+
+@wp.kernel
+def static_update(
+    # In:
+    active_in: wp.array(dtype=int),
+    sol_in: wp.array2d(dtype=wp.float64),
+    n_node: int,
+    nq: int,
+    max_rotation: wp.float64,
+    # Out:
+    pose_out: wp.array2d(dtype=wp.mat44d),
+    q_out: wp.array2d(dtype=wp.float64),
+    lam_out: wp.array2d(dtype=wp.float64),
+):
+    """Static Newton update H <- H exp(s dx) with a step limiter s = min(1, max_rotation / max |dtheta|)."""
+    b = wp.tid()
+    if active_in[b] == 0:
+        return
+    big = wp.float64(0.0)
+    for i in range(n_node):
+        r0 = 6 * i
+        big = wp.max(big, wp.length(wp.vec3d(sol_in[b, r0 + 3], sol_in[b, r0 + 4], sol_in[b, r0 + 5])))
+    s = wp.float64(1.0)
+    if big > max_rotation:
+        s = max_rotation / big
+    for i in range(n_node):
+        r0 = 6 * i
+        x = s * vec6d(sol_in[b, r0], sol_in[b, r0 + 1], sol_in[b, r0 + 2], sol_in[b, r0 + 3], sol_in[b, r0 + 4], sol_in[b, r0 + 5])
+        pose_out[b, i] = pose_out[b, i] * lie.se3_exp(x)
+    for i in range(6 * n_node, nq):
+        q_out[b, i - 6 * n_node] = q_out[b, i - 6 * n_node] + s * sol_in[b, i]
+    for i in range(nq, sol_in.shape[1]):
+        lam_out[b, i - nq] = lam_out[b, i - nq] + s * sol_in[b, i]
