@@ -46,9 +46,9 @@ class TwoLinkHandles:
 
 def rigid_tube_link(b: SceneBuilder, start_x, length, section: Section, mat: Material, name):
     m = mat.rho * section.A * length
-    r2 = (section.I2 + section.I3) / section.A  # r_e^2 + r_i^2 for a tube (polar radius of gyration^2)
-    jxx = m * r2 / 2
-    jyy = m * (3 * r2 + length**2) / 12
+    rsq = 2 * (section.I2 + section.I3) / section.A  # r_e^2 + r_i^2 for a tube
+    jxx = m * rsq / 2
+    jyy = m * (3 * rsq + length**2) / 12
     return b.add_body(m, [jxx, jyy, jyy], position=(start_x + length / 2, 0, 0), name=name)
 
 

@@ -9,7 +9,7 @@ from flexwarp.kernels.beam_inertia import consistent_inertia
 from flexwarp.kernels import lie
 from flexwarp.kernels.lie import mat66d, vec6d
 
-wp.set_module_options({"enable_backward": False})
+wp.set_module_options({"enable_backward": False, "max_unroll": 1})
 
 
 @wp.kernel

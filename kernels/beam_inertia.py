@@ -1,0 +1,235 @@
+"""Consistent, configuration-dependent inertia of the two-node SE(3) beam (formulation Sec. 2.4 (c)).
+
+Sonneville, Cardona, Bruls 2014: v(s) = Q(s, d) [v_A; v_B], Q = [I - T*, T*], T* = sig T(sig d) T^-1(d),
+sig = s/L (Sec. 2.4). With dv = v_B - v_A and y = T^-1(d) dv, Q v = v_A + sig T(sig d) y and
+ddot = P(d) v = y + hat(d) v_A (Sec. 2.2, T^-1(-d) = T^-1(d) - hat(d)). Differentiating along ddot
+(d/dt T^-1 = -T^-1 (dT) T^-1) gives the analytic, bilinear
+
+    Qdot v = sig^2 DT(sig d)[ddot] y - T*(sig) DT(d)[ddot] y,
+
+where DT(x)[a] is the directional derivative of T_SE3 (Sec. 1.4) at x along a, in closed form below.
+
+Quadrature: 5-point Gauss-Legendre. At the straight reference the integrands are polynomials in sig of
+degree <= 6 (mass: 4; gyroscopic and Qdot terms: 5-6), so 4 points would be exact there; for bent
+elements the integrand is trigonometric in sig*phi; at 1 rad of relative rotation per element the
+quadrature error of M(d) is ~1e-10..1e-9 of max|M| with 5 points (3 points: 3e-5, 4 points: 6e-8).
+"""
+import numpy as np
+import warp as wp
+
+from flexwarp.kernels import lie
+from flexwarp.kernels.lie import mat66d, vec6d
+
+wp.set_module_options({"enable_backward": False})
+
+vec5d = wp.types.vector(5, wp.float64)
+
+_gx, _gw = np.polynomial.legendre.leggauss(5)
+GAUSS_S = wp.constant(vec5d(*[float(v) for v in 0.5 * (_gx + 1.0)]))  # points on [0, 1]
+GAUSS_W = wp.constant(vec5d(*[float(v) for v in 0.5 * _gw]))  # weights, sum 1
+
+# k5 = k3'(phi)/phi, k6 = k4'(phi)/phi (series in phi^2; entire functions). Series below phi = 0.5:
+# 6-term truncation < 1e-15 relative there; the closed forms cancel (~1e-12 relative at 0.5).
+K56_SWITCH = wp.constant(wp.float64(0.5))
+_K50 = wp.constant(wp.float64(-1.0 / 90.0))
+_K51 = wp.constant(wp.float64(1.0 / 1680.0))
+_K52 = wp.constant(wp.float64(-1.0 / 75600.0))
+_K53 = wp.constant(wp.float64(1.0 / 5987520.0))
+_K54 = wp.constant(wp.float64(-1.0 / 726485760.0))
+_K55 = wp.constant(wp.float64(1.0 / 124540416000.0))
+_K60 = wp.constant(wp.float64(1.0 / 630.0))
+_K61 = wp.constant(wp.float64(-1.0 / 15120.0))
+_K62 = wp.constant(wp.float64(1.0 / 831600.0))
+_K63 = wp.constant(wp.float64(-1.0 / 77837760.0))
+_K64 = wp.constant(wp.float64(1.0 / 10897286400.0))
+_K65 = wp.constant(wp.float64(-1.0 / 2117187072000.0))
+
+
+@wp.func
+def coef_k5k6(p2: wp.float64):
+    """k5 = (beta/2 - b2 - 4 k3)/phi^2, k6 = -(k3 + 5 k4)/phi^2 (derivatives of k3, k4 over phi)."""
+    if p2 < K56_SWITCH * K56_SWITCH:
+        k5 = lie.horner6(p2, _K50, _K51, _K52, _K53, _K54, _K55)
+        k6 = lie.horner6(p2, _K60, _K61, _K62, _K63, _K64, _K65)
+        return k5, k6
+    a, b = lie.coef_alpha_beta(p2)
+    b2 = lie.coef_b2(p2)
+    k3, k4 = lie.coef_k3k4(p2)
+    return (lie.HALF * b - b2 - lie.f64(4.0) * k3) / p2, -(k3 + lie.f64(5.0) * k4) / p2
+
+
+@wp.func
+def _tuw_apply(
+    a: wp.vec3d, w: wp.vec3d, z: wp.vec3d, beta: wp.float64, b2: wp.float64, k3: wp.float64, k4: wp.float64
+):
+    """T_UW+(a, W) z (Sec. 1.4); also = D_W T_SO3(W)[a] z, since d(beta/2)/dphi/phi = -k3, db2/dphi/phi = k4."""
+    wz = wp.cross(w, z)
+    return (
+        -(lie.HALF * beta) * wp.cross(a, z)
+        + b2 * (wp.cross(a, wz) + wp.cross(w, wp.cross(a, z)))
+        + wp.dot(w, a) * (k3 * wz + k4 * wp.cross(w, wz))
+    )
+
+
+@wp.func
+def _dtuw_apply(
+    u: wp.vec3d,
+    w: wp.vec3d,
+    b: wp.vec3d,
+    z: wp.vec3d,
+    b2: wp.float64,
+    k3: wp.float64,
+    k4: wp.float64,
+    k5: wp.float64,
+    k6: wp.float64,
+):
+    """(D_W T_UW+(U, W)[b]) z."""
+    wb = wp.dot(w, b)
+    wz = wp.cross(w, z)
+    wwz = wp.cross(w, wz)
+    uz = wp.cross(u, z)
+    bz = wp.cross(b, z)
+    return (
+        (k3 * wb) * uz
+        + (k4 * wb) * (wp.cross(u, wz) + wp.cross(w, uz))
+        + b2 * (wp.cross(u, bz) + wp.cross(b, uz))
+        + wp.dot(b, u) * (k3 * wz + k4 * wwz)
+        + wp.dot(w, u) * ((k5 * wb) * wz + k3 * bz + (k6 * wb) * wwz + k4 * (wp.cross(b, wz) + wp.cross(w, bz)))
+    )
+
+
+@wp.func
+def tan_dir_coefs(x: vec6d):
+    p2 = wp.dot(lie.ang(x), lie.ang(x))
+    a, beta = lie.coef_alpha_beta(p2)
+    b2 = lie.coef_b2(p2)
+    k3, k4 = lie.coef_k3k4(p2)
+    k5, k6 = coef_k5k6(p2)
+    return beta, b2, k3, k4, k5, k6
+
+
+@wp.func
+def tan_dir_apply(
+    x: vec6d,
+    y: vec6d,
+    z: vec6d,
+    beta: wp.float64,
+    b2: wp.float64,
+    k3: wp.float64,
+    k4: wp.float64,
+    k5: wp.float64,
+    k6: wp.float64,
+):
+    """DT(x)[y] z: directional derivative of T_SE3 at x along y, applied to z (coefs from tan_dir_coefs(x))."""
+    u = lie.lin(x)
+    w = lie.ang(x)
+    zu = lie.lin(z)
+    zw = lie.ang(z)
+    # DT_SO3(W)[b] = T_UW+(b, W); D T_UW+ [a, b] = T_UW+(a, W) + D_W T_UW+(U, W)[b]
+    tb_zw = _tuw_apply(lie.ang(y), w, zw, beta, b2, k3, k4)
+    top = (
+        _tuw_apply(lie.ang(y), w, zu, beta, b2, k3, k4)
+        + _tuw_apply(lie.lin(y), w, zw, beta, b2, k3, k4)
+        + _dtuw_apply(u, w, lie.ang(y), zw, b2, k3, k4, k5, k6)
+    )
+    return lie.twist(top, tb_zw)
+
+
+@wp.func
+def tan_dir(x: vec6d, y: vec6d, z: vec6d):
+    """Returns DT(x)[y] (6x6, acting on z) and J(x, z) = d/dx [T(x) z] (6x6, acting on the direction)."""
+    beta, b2, k3, k4, k5, k6 = tan_dir_coefs(x)
+    m_dir = mat66d()
+    m_jac = mat66d()
+    for k in range(6):
+        e = vec6d()
+        e[k] = lie.ONE
+        c1 = tan_dir_apply(x, y, e, beta, b2, k3, k4, k5, k6)
+        c2 = tan_dir_apply(x, e, z, beta, b2, k3, k4, k5, k6)
+        for i in range(6):
+            m_dir[i, k] = c1[i]
+            m_jac[i, k] = c2[i]
+    return m_dir, m_jac
+
+
+@wp.func
+def _section(sig: wp.float64, d: vec6d, ti: mat66d, y: vec6d, dd: vec6d, dt_d: mat66d, g: vec6d):
+    """T*(sig), Qdot v, DT(sig d)[ddot] and J(sig d, y) at one section (Sec. 2.4)."""
+    x = sig * d
+    tstar = sig * (lie.se3_tan(x) * ti)
+    dt_s, j_s = tan_dir(x, dd, y)
+    qdv = (sig * sig) * (dt_s * y) - tstar * g
+    return tstar, qdv, dt_s, j_s
+
+
+@wp.func
+def section_velocity(sig: wp.float64, d: vec6d, va: vec6d, vb: vec6d):
+    """Q_A(sig), Q_B(sig) and Qdot v at sig = s/L (exposed for tests)."""
+    ti = lie.se3_tan_inv(d)
+    dv = vb - va
+    y = ti * dv
+    dd = y + lie.hat(d) * va
+    dt_d, j_d = tan_dir(d, dd, y)
+    tstar, qdv, dt_s, j_s = _section(sig, d, ti, y, dd, dt_d, dt_d * y)
+    return wp.identity(n=6, dtype=wp.float64) - tstar, tstar, qdv
+
+
+@wp.func
+def consistent_inertia(d: vec6d, length: wp.float64, mcs: mat66d, va: vec6d, vb: vec6d, aa: vec6d, ab: vec6d):
+    """Inertia force, mass matrix M(d) and velocity tangent C_T of one element (Sec. 2.4, option (c)).
+
+    Returns fa, fb, m_aa, m_ab, m_ba, m_bb, c_aa, c_ab, c_ba, c_bb:
+    f = int Q^T [M_cs (Q vdot + Qdot v) - hat(Q v)^T M_cs Q v] ds, M = int Q^T M_cs Q ds,
+    C_T = df/d[v_A; v_B] at fixed d, vdot (exact: Qdot v is bilinear in (ddot, v)).
+    """
+    eye = wp.identity(n=6, dtype=wp.float64)
+    ti = lie.se3_tan_inv(d)
+    hd = lie.hat(d)
+    dv = vb - va
+    y = ti * dv
+    dd = y + hd * va  # ddot = P(d) [v_A; v_B]
+    dt_d, j_d = tan_dir(d, dd, y)
+    g = dt_d * y
+    pa = hd - ti  # d(ddot)/dv_A = -T^-1(-d); d(ddot)/dv_B = d(y)/dv_B = T^-1(d) = -d(y)/dv_A
+
+    fa = vec6d()
+    fb = vec6d()
+    m_aa = mat66d()
+    m_ab = mat66d()
+    m_bb = mat66d()
+    c_aa = mat66d()
+    c_ab = mat66d()
+    c_ba = mat66d()
+    c_bb = mat66d()
+    for k in range(5):
+        sig = GAUSS_S[k]
+        wl = GAUSS_W[k] * length
+        tstar, qdv, dt_s, j_s = _section(sig, d, ti, y, dd, dt_d, g)
+        qa = eye - tstar
+        qat = wp.transpose(qa)
+        qbt = wp.transpose(tstar)
+        v = va + tstar * dv
+        mv = mcs * v
+        # section acceleration and gyroscopic term: hat(v)^T M v = check(M v) v
+        r = mcs * (qa * aa + tstar * ab + qdv) - lie.check(mv) * v
+        fa = fa + wl * (qat * r)
+        fb = fb + wl * (qbt * r)
+        mqa = mcs * qa
+        mqb = mcs * tstar
+        m_aa = m_aa + wl * (qat * mqa)
+        m_ab = m_ab + wl * (qat * mqb)
+        m_bb = m_bb + wl * (qbt * mqb)
+        # d(Qdot v)/dv = [d/d(ddot)] P + [d/dy] dy/dv
+        a1 = (sig * sig) * j_s - tstar * j_d
+        a2 = (sig * sig) * dt_s - tstar * dt_d
+        dqa = a1 * pa - a2 * ti
+        dqb = (a1 + a2) * ti
+        gyr = wp.transpose(lie.hat(v)) * mcs + lie.check(mv)  # d/dv [hat(v)^T M v]
+        ra = mcs * dqa - gyr * qa
+        rb = mcs * dqb - gyr * tstar
+        c_aa = c_aa + wl * (qat * ra)
+        c_ab = c_ab + wl * (qat * rb)
+        c_ba = c_ba + wl * (qbt * ra)
+        c_bb = c_bb + wl * (qbt * rb)
+    # m_ba = m_ab^T (M_cs symmetric)
+    return fa, fb, m_aa, m_ab, wp.transpose(m_ab), m_bb, c_aa, c_ab, c_ba, c_bb
