@@ -1,0 +1,69 @@
+"""The main job: the two-link command's output contract and the flexible models' sag physics (formulation Sec. 7.2)."""
+import math
+
+import numpy as np
+import pytest
+
+from flexwarp import twolink
+from flexwarp.cli import main
+from flexwarp.scenes import TwoLinkSpec
+from flexwarp.sections import Section
+
+
+def static_sag(model, spec=TwoLinkSpec()):
+    """Euler-Bernoulli static tip sag of the straight arm under gravity (joint 2 transmits bending)."""
+    sec = Section.tube(spec.d_outer, spec.d_inner)
+    ei = spec.material.E * sec.I2
+    q = spec.material.rho * sec.A * 9.81
+    l1, l2 = spec.length1, spec.length2
+    if model == "FF":
+        return q * (l1 + l2) ** 4 / (8 * ei)
+    if model == "RF":
+        return q * l2**4 / (8 * ei)
+    if model == "FR":  # link 1 cantilever carrying the rigid link 2: tip force m2 g, moment m2 g L2 / 2
+        p, m = q * l2, q * l2 * l2 / 2
+        defl = q * l1**4 / (8 * ei) + p * l1**3 / (3 * ei) + m * l1**2 / (2 * ei)
+        rot = q * l1**3 / (6 * ei) + p * l1**2 / (2 * ei) + m * l1 / ei
+        return defl + rot * l2
+    return 0.0
+
+
+@pytest.mark.parametrize("model,elements", [("FF", 4), ("RF", 4), ("FR", 4)])
+def test_released_straight_the_tip_swings_to_twice_the_static_sag(model, elements):
+    res = twolink.run(model, elements, dt=5e-3, t_end=0.8)
+    zmin = -res.tip[0, :, 2].min()
+    assert abs(zmin / (2 * static_sag(model)) - 1) < 0.06, (zmin, static_sag(model))
+
+
+def test_rigid_arm_stays_in_plane():
+    res = twolink.run("RR", 1, dt=1e-2, t_end=1.0)
+    assert np.abs(res.tip[0, :, 2]).max() < 1e-12
+
+
+def test_two_link_command_output_contract(tmp_path):
+    out, png = tmp_path / "run.npz", tmp_path / "tip.png"
+    rc = main(["two-link", "--model", "RF", "--elements", "2", "--dt", "0.05", "--t-end", "0.5", "--batch", "2",
+               "--out", str(out), "--plot", str(png), "--quiet"])
+    assert rc == 0
+    d = np.load(out)
+    assert d["t"].shape == (11,) and d["tip"].shape == (2, 11, 3) and d["q"].shape == (2, 11, 2)
+    np.testing.assert_allclose(d["tip"][:, 0], [[3.0, 0, 0]] * 2, atol=1e-12)  # metres, inertial frame
+    np.testing.assert_allclose(d["q"][0, :, 0], d["t"] - np.sin(d["t"]), atol=1e-12)
+    np.testing.assert_allclose(d["tip"][0], d["tip"][1], atol=0)
+    assert png.stat().st_size > 10_000
+
+
+def test_study_writes_table_and_figure(tmp_path, capsys):
+    rc = main(["two-link", "--study", "--steps", "0.1,0.01", "--out-dir", str(tmp_path), "--quiet"])
+    assert rc == 0
+    table = (tmp_path / "two_link_table.md").read_text()
+    for lab in ("RR", "RF", "FR", "FF", "FF2", "FF5", "FF10"):
+        assert f"| 0.1 | {lab} |" in table
+    assert "failed" not in table  # every model completes h = 0.1 with the default rho_inf
+    assert (tmp_path / "two_link_tip.png").stat().st_size > 10_000
+    assert "14.26" in capsys.readouterr().out
+
+
+def test_bad_cli_input_is_a_clear_error(capsys):
+    assert main(["two-link", "--dt", "-1"]) == 2
+    assert "--dt must be a positive number, got -1" in capsys.readouterr().err
