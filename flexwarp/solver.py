@@ -13,8 +13,8 @@ import numpy as np
 import warp as wp
 
 from flexwarp.errors import InputError
-from flexwarp.kernels import assembly, integrator
-from flexwarp.kernels.lie import mat66d
+from flexwarp.kernels import assembly, blocks, integrator
+from flexwarp.kernels.lie import mat66d, vec6d
 from flexwarp.model import Model, State
 
 STATUS_NAMES = {0: "ok", 1: "newton did not converge", 2: "non-finite state", 3: "singular iteration matrix"}
@@ -41,6 +41,7 @@ class SolverOptions:
     atol: float = 1e-10
     rtol: float = 1e-8
     scaled: bool = True
+    linear_solver: str = "auto"
 
     def __post_init__(self):
         if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
@@ -49,6 +50,53 @@ class SolverOptions:
             raise InputError(f"rho_inf must lie in [0, 1], got {self.rho_inf!r}")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise InputError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
+        if self.linear_solver not in ("auto", "structured", "dense"):
+            raise InputError(f"linear_solver must be 'auto', 'structured' or 'dense', got {self.linear_solver!r}")
+
+
+def elimination_plan(model: Model):
+    """Leaves-first elimination order of the node blocks along the beam forest (None if the element graph has a
+    cycle). Returns dict of int arrays: order, parent, ip, pi (offd indices of A_ip, A_pi), coupled."""
+    nn = model.n_node
+    en = model.elem_node.numpy()[: model.n_elem] if model.n_elem else np.zeros((0, 2), int)
+    adj = [[] for _ in range(nn)]
+    for e, (a, b) in enumerate(en):
+        adj[a].append((b, e))
+        adj[b].append((a, e))
+    order, parent, via = [], np.full(nn, -1), np.full(nn, -1)
+    seen = np.zeros(nn, bool)
+    for root in range(nn - 1, -1, -1):
+        if seen[root]:
+            continue
+        stack, visit = [root], []
+        seen[root] = True
+        while stack:
+            i = stack.pop()
+            visit.append(i)
+            for j, e in adj[i]:
+                if e == via[i]:
+                    continue
+                if seen[j]:
+                    return None  # cycle among beam elements
+                seen[j] = True
+                parent[j], via[j] = i, e
+                stack.append(j)
+        order.extend(reversed(visit))  # children before parents
+    ip, pi = np.zeros(nn, int), np.zeros(nn, int)
+    for i in range(nn):
+        e = via[i]
+        if e >= 0:
+            a = en[e][0]
+            ip[i], pi[i] = (2 * e, 2 * e + 1) if a == i else (2 * e + 1, 2 * e)
+    coupled = np.zeros(nn, int)
+    jp, jc = model.joint_parent.numpy()[: model.n_joint], model.joint_child.numpy()[: model.n_joint]
+    for n in list(jp) + list(jc):
+        if n >= 0:
+            coupled[n] = 1
+    for i in order:
+        if parent[i] >= 0 and coupled[i]:
+            coupled[parent[i]] = 1
+    return dict(order=np.array(order), parent=parent, ip=ip, pi=pi, coupled=coupled)
 
 
 class Workspace:
@@ -66,10 +114,18 @@ class Workspace:
         self.a_star = z(b, model.nq)
         self.dq = z(b, model.nq)
         self.lam = z(b, max(model.nc, 1))
+        nz = model.n - 6 * model.n_node
+        self.nz = nz
         self.resid = z(b, model.n)
-        self.mat = z(b, model.n, model.n)
+        self.diag = wp.zeros((b, model.n_node), dtype=mat66d, device=dev)
+        self.offd = wp.zeros((b, max(2 * model.n_elem, 1)), dtype=mat66d, device=dev)
+        self.cpl_col = wp.zeros((b, model.n_node, max(nz, 1)), dtype=vec6d, device=dev)
+        self.cpl_row = wp.zeros((b, model.n_node, max(nz, 1)), dtype=vec6d, device=dev)
+        self.border = z(b, nz, nz)
         self.sol = z(b, model.n)
-        self.perm = wp.zeros((b, model.n), dtype=int, device=dev)
+        self.mat = None  # dense matrix, allocated by the dense path only
+        self.plan = None
+        self.lmat = self.gvec = self.gmat = None
         self.active = wp.zeros(b, dtype=int, device=dev)
         self.status = wp.zeros(b, dtype=int, device=dev)
         self.iters = wp.zeros(b, dtype=int, device=dev)
@@ -79,41 +135,75 @@ class Workspace:
 
 def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, lam, res_scale, k_scale, m_scale,
              c_scale, time_offset=0.0, acc_level=0, fd_eps=2e-4):
-    """Residual (dynamic rows times res_scale) and iteration matrix of every active instance."""
+    """Residual (dynamic rows times res_scale) and block iteration matrix of every active instance."""
     dev = model.device
     b = model.batch
     f = wp.float64
-    wp.launch(integrator.clear, dim=(b, model.n), inputs=[ws.active], outputs=[ws.resid, ws.mat], device=dev)
+    wp.launch(blocks.clear_system, dim=(b, max(model.n, 2 * model.n_elem)),
+              inputs=[ws.active, model.n_node, model.n_elem],
+              outputs=[ws.resid, ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border], device=dev)
     g = wp.vec3d(*model.gravity)
     if model.n_elem:
         wp.launch(assembly.beam_elements, dim=(b, model.n_elem),
                   inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, model.elem_mass,
                           int(model.inertia == "consistent"), g, ws.active, pose, tan, f(res_scale), f(k_scale)],
-                  outputs=[ws.resid, ws.mat], device=dev)
+                  outputs=[ws.resid, ws.diag, ws.offd], device=dev)
         if model.inertia == "consistent":
             from flexwarp.kernels import inertia
 
             wp.launch(inertia.beam_inertia_consistent, dim=(b, model.n_elem),
                       inputs=[model.elem_node, model.elem_length, model.elem_mass, ws.active, pose, v, vdot,
                               f(res_scale), f(m_scale), f(c_scale)],
-                      outputs=[ws.resid, ws.mat], device=dev)
+                      outputs=[ws.resid, ws.diag, ws.offd], device=dev)
     wp.launch(assembly.nodes, dim=(b, model.n_node),
               inputs=[model.node_mass, model.node_load, g, ws.active, pose, tan, v, vdot, state.load_factor,
                       f(res_scale), f(k_scale), f(m_scale), f(c_scale)],
-              outputs=[ws.resid, ws.mat], device=dev)
+              outputs=[ws.resid, ws.diag], device=dev)
     if model.n_joint:
         wp.launch(assembly.joints, dim=(b, model.n_joint),
                   inputs=[model.joint_parent, model.joint_child, model.joint_ncoord, model.joint_coord_adr,
                           model.joint_drive, model.joint_frame_parent, model.joint_frame_child, model.joint_axes,
-                          model.joint_damping, model.drive_params, model.n_node, model.nq, ws.active, pose, tan, q, v,
-                          lam, state.time, f(time_offset), state.joint_force, state.drive_target, f(res_scale),
-                          f(c_scale), acc_level, f(fd_eps)],
-                  outputs=[ws.resid, ws.mat], device=dev)
+                          model.joint_damping, model.drive_params, model.n_node, model.nq, model.n_jcoord, ws.active,
+                          pose, tan, q, v, lam, state.time, f(time_offset), state.joint_force, state.drive_target,
+                          f(res_scale), f(c_scale), acc_level, f(fd_eps)],
+                  outputs=[ws.resid, ws.cpl_col, ws.cpl_row, ws.border], device=dev)
 
 
-def linear_solve(model: Model, ws: Workspace):
-    wp.launch(integrator.dense_lu_solve, dim=model.batch, inputs=[ws.active, ws.mat, ws.resid],
-              outputs=[ws.sol, ws.perm, ws.status], device=model.device)
+def dense_matrix(model: Model, ws: Workspace):
+    """Scatters the block matrix into ws.mat (B, n, n) (reference path and tests)."""
+    if ws.mat is None:
+        ws.mat = wp.zeros((model.batch, model.n, model.n), dtype=wp.float64, device=model.device)
+    wp.launch(blocks.scatter_dense, dim=(model.batch, model.n),
+              inputs=[ws.active, model.elem_node, model.n_node, model.n_elem, ws.diag, ws.offd, ws.cpl_col,
+                      ws.cpl_row, ws.border], outputs=[ws.mat], device=model.device)
+    return ws.mat
+
+
+def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
+    """Newton step S x = -r of every active instance: structured elimination when the beam graph is a forest
+    ("auto"), else (or "dense") the dense LU reference."""
+    if method != "dense" and ws.plan is None:
+        plan = elimination_plan(model)
+        if plan is None:
+            if method == "structured":
+                raise InputError("linear_solver 'structured' needs beam elements without cycles; use 'dense'")
+            method = "dense"
+        else:
+            dev = model.device
+            ws.plan = {k: wp.array(v.astype(np.int32), dtype=int, device=dev) for k, v in plan.items()}
+            ws.lmat = wp.zeros((model.batch, model.n_node), dtype=mat66d, device=dev)
+            ws.gvec = wp.zeros((model.batch, model.n_node), dtype=vec6d, device=dev)
+            ws.gmat = wp.zeros((model.batch, model.n_node, max(ws.nz, 1)), dtype=vec6d, device=dev)
+    if method == "dense" or ws.plan is None:
+        mat = dense_matrix(model, ws)
+        wp.launch(blocks.dense_solve, dim=model.batch, inputs=[ws.active, ws.resid, mat],
+                  outputs=[ws.sol, ws.status], device=model.device)
+        return
+    p = ws.plan
+    wp.launch(blocks.structured_solve, dim=model.batch,
+              inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["coupled"], model.n_node, ws.active, ws.resid,
+                      ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border, ws.lmat, ws.gvec, ws.gmat],
+              outputs=[ws.sol, ws.status], device=model.device)
 
 
 class GeneralizedAlpha:
@@ -142,7 +232,7 @@ class GeneralizedAlpha:
         wp.copy(state.lam, ws.zeros_lam)
         assemble(m, ws, state, state.pose, ws.identity_tan, state.q, state.v, state.vdot, state.lam,
                  1.0, 0.0, 1.0, 0.0, acc_level=1)
-        linear_solve(m, ws)
+        linear_solve(m, ws, self.options.linear_solver)
         wp.launch(integrator.newton_update, dim=(m.batch, m.n),
                   inputs=[ws.active, ws.sol, wp.float64(1.0), wp.float64(1.0), wp.float64(0.0), wp.float64(1.0), m.nq],
                   outputs=[ws.dq, ws.v, state.vdot, state.lam], device=m.device)
@@ -165,7 +255,7 @@ class GeneralizedAlpha:
         for it in range(o.max_iter):
             assemble(m, ws, state, ws.pose, ws.tan, ws.q, ws.v, ws.vdot, ws.lam, self.s, self.s,
                      self.s * self.beta_p, self.s * self.gamma_p, time_offset=h)
-            linear_solve(m, ws)
+            linear_solve(m, ws, o.linear_solver)
             wp.launch(integrator.newton_update, dim=(b, m.n),
                       inputs=[ws.active, ws.sol, f(h), f(self.beta_p), f(self.gamma_p), f(1.0 / self.s), m.nq],
                       outputs=[ws.dq, ws.v, ws.vdot, ws.lam], device=dev)
@@ -217,7 +307,7 @@ def solve_static(model: Model, state: State, load_steps: int = 1, max_iter: int 
         for it in range(max_iter):
             assemble(model, ws, state, state.pose, ws.identity_tan, state.q, ws.zeros_nq, ws.zeros_nq, state.lam,
                      1.0, 1.0, 0.0, 0.0)
-            linear_solve(model, ws)
+            linear_solve(model, ws, "dense")
             sol = ws.sol.numpy()
             done = np.max(np.abs(sol[:, : model.nq]), axis=1) < tol
             wp.launch(integrator.static_update, dim=b,

@@ -1,6 +1,10 @@
 """Residual and iteration-matrix assembly for the Lie-group generalized-alpha Newton step.
 
-Every kernel covers the whole batch: dim = (batch, items). Dynamic rows are multiplied by the scale
+Every kernel covers the whole batch: dim = (batch, items). The iteration matrix is stored by blocks
+(kernels.blocks): node diagonal blocks `diag` (B, nn) 6x6, element off-diagonal blocks `offd` (B, 2 ne) 6x6
+([2e] = rows A cols B, [2e + 1] = rows B cols A), the node/border couplings `cpl_col` (node rows x border column z)
+and `cpl_row` (border row z x node columns), (B, nn, nz) vec6, and the dense border `border` (B, nz, nz) over the
+passive joint coordinates and the multipliers (border index z = global index - 6 nn). Dynamic rows are multiplied by the scale
 s = beta h^2 (formulation Sec. 4.3, D_L); multiplier columns are in scaled units y = s dlambda (D_R),
 so the constraint blocks B^T appear unscaled. Per-instance parameters have a leading dimension of 1 or
 batch and are read at [b % shape[0]].
@@ -37,24 +41,14 @@ def read6(x: wp.array2d(dtype=wp.float64), b: int, i0: int):
 
 
 @wp.func
+def matrow(m: mat66d, k: int):
+    return vec6d(m[k, 0], m[k, 1], m[k, 2], m[k, 3], m[k, 4], m[k, 5])
+
+
+@wp.func
 def add6(x: wp.array2d(dtype=wp.float64), b: int, i0: int, v: vec6d):
     for k in range(6):
         wp.atomic_add(x, b, i0 + k, v[k])
-
-
-@wp.func
-def add_block(a: wp.array3d(dtype=wp.float64), b: int, r0: int, c0: int, m: mat66d):
-    for i in range(6):
-        for j in range(6):
-            wp.atomic_add(a, b, r0 + i, c0 + j, m[i, j])
-
-
-@wp.func
-def add_block_t(a: wp.array3d(dtype=wp.float64), b: int, r0: int, c0: int, m: mat66d):
-    """Adds m^T at (r0, c0)."""
-    for i in range(6):
-        for j in range(6):
-            wp.atomic_add(a, b, r0 + i, c0 + j, m[j, i])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -114,7 +108,8 @@ def beam_elements(
     k_scale: wp.float64,
     # Out:
     resid_out: wp.array2d(dtype=wp.float64),
-    mat_out: wp.array3d(dtype=wp.float64),
+    diag_out: wp.array2d(dtype=mat66d),
+    offd_out: wp.array2d(dtype=mat66d),
 ):
     b, e = wp.tid()
     if active_in[b] == 0:
@@ -142,10 +137,10 @@ def beam_elements(
         k_bb = k_bb + kgb
     add6(resid_out, b, ra, res_scale * fa)
     add6(resid_out, b, rb, res_scale * fb)
-    add_block(mat_out, b, ra, ra, k_scale * (k_aa * ta))
-    add_block(mat_out, b, ra, rb, k_scale * (k_ab * tb))
-    add_block(mat_out, b, rb, ra, k_scale * (k_ba * ta))
-    add_block(mat_out, b, rb, rb, k_scale * (k_bb * tb))
+    wp.atomic_add(diag_out, b, na, k_scale * (k_aa * ta))
+    wp.atomic_add(diag_out, b, nb, k_scale * (k_bb * tb))
+    wp.atomic_add(offd_out, b, 2 * e, k_scale * (k_ab * tb))
+    wp.atomic_add(offd_out, b, 2 * e + 1, k_scale * (k_ba * ta))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -190,7 +185,7 @@ def nodes(
     c_scale: wp.float64,
     # Out:
     resid_out: wp.array2d(dtype=wp.float64),
-    mat_out: wp.array3d(dtype=wp.float64),
+    diag_out: wp.array2d(dtype=mat66d),
 ):
     b, i = wp.tid()
     if active_in[b] == 0:
@@ -203,7 +198,7 @@ def nodes(
     load = node_load[b % node_load.shape[0], i] * load_factor_in[b]
     fl, kl = dead_load(rm, lie.lin(load), lie.ang(load))
     add6(resid_out, b, r0, res_scale * (f - fl))
-    add_block(mat_out, b, r0, r0, m_scale * m6 + c_scale * c_t + k_scale * ((k + kl) * tan_in[b, i]))
+    wp.atomic_add(diag_out, b, i, m_scale * m6 + c_scale * c_t + k_scale * ((k + kl) * tan_in[b, i]))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -307,6 +302,7 @@ def joints(
     drive_params: wp.array2d(dtype=wp.vec4d),
     n_node: int,
     nq: int,
+    njc: int,
     # Solver in:
     active_in: wp.array(dtype=int),
     pose_in: wp.array2d(dtype=wp.mat44d),
@@ -324,7 +320,9 @@ def joints(
     fd_eps: wp.float64,
     # Out:
     resid_out: wp.array2d(dtype=wp.float64),
-    mat_out: wp.array3d(dtype=wp.float64),
+    cpl_col_out: wp.array3d(dtype=vec6d),
+    cpl_row_out: wp.array3d(dtype=vec6d),
+    border_out: wp.array3d(dtype=wp.float64),
 ):
     b, j = wp.tid()
     if active_in[b] == 0:
@@ -370,14 +368,19 @@ def joints(
         phi = (php - lie.TWO * phi + phm) / (e * e)
     for k in range(6):
         resid_out[b, row + k] = phi[k]
+    zrow = njc + 6 * j  # border index of the first multiplier
     if pa >= 0:
         add6(resid_out, b, 6 * pa, res_scale * (wp.transpose(ba) * lam))
-        add_block_t(mat_out, b, 6 * pa, row, ba)
-        add_block(mat_out, b, row, 6 * pa, ba * tan_in[b, pa])
+        bat = ba * tan_in[b, pa]
+        for k in range(6):
+            cpl_col_out[b, pa, zrow + k] = matrow(ba, k)  # column of B_A^T
+            cpl_row_out[b, pa, zrow + k] = matrow(bat, k)
     if pc >= 0:
         add6(resid_out, b, 6 * pc, res_scale * (wp.transpose(bb) * lam))
-        add_block_t(mat_out, b, 6 * pc, row, bb)
-        add_block(mat_out, b, row, 6 * pc, bb * tan_in[b, pc])
+        bbt = bb * tan_in[b, pc]
+        for k in range(6):
+            cpl_col_out[b, pc, zrow + k] = matrow(bb, k)
+            cpl_row_out[b, pc, zrow + k] = matrow(bbt, k)
     if kind == DRIVE_PASSIVE:
         damp = joint_damping[b % joint_damping.shape[0], j]
         btl = wp.transpose(bq) * lam
@@ -386,7 +389,8 @@ def joints(
             qdot = v_in[b, col]
             # joint row: B_q^T lambda + c qdot - tau = 0
             resid_out[b, col] = resid_out[b, col] + res_scale * (btl[c] + damp[c] * qdot - joint_force_in[b, adr + c])
-            mat_out[b, col, col] = mat_out[b, col, col] + c_scale * damp[c]
+            zc = adr + c
+            border_out[b, zc, zc] = border_out[b, zc, zc] + c_scale * damp[c]
             for k in range(6):
-                mat_out[b, col, row + k] = bq[k, c]
-                mat_out[b, row + k, col] = bq[k, c]
+                border_out[b, zc, zrow + k] = bq[k, c]
+                border_out[b, zrow + k, zc] = bq[k, c]

@@ -4,7 +4,7 @@ Only the velocity and acceleration tangents (C_T, M(d)) enter the iteration matr
 derivative of the inertia force is left out (a quasi-Newton step, Sec. 5.2)."""
 import warp as wp
 
-from flexwarp.kernels.assembly import add6, add_block, read6
+from flexwarp.kernels.assembly import add6, read6
 from flexwarp.kernels.beam_inertia import consistent_inertia
 from flexwarp.kernels import lie
 from flexwarp.kernels.lie import mat66d, vec6d
@@ -28,7 +28,8 @@ def beam_inertia_consistent(
     c_scale: wp.float64,
     # Out:
     resid_out: wp.array2d(dtype=wp.float64),
-    mat_out: wp.array3d(dtype=wp.float64),
+    diag_out: wp.array2d(dtype=mat66d),
+    offd_out: wp.array2d(dtype=mat66d),
 ):
     b, e = wp.tid()
     if active_in[b] == 0:
@@ -49,7 +50,7 @@ def beam_inertia_consistent(
     )
     add6(resid_out, b, ra, res_scale * fa)
     add6(resid_out, b, rb, res_scale * fb)
-    add_block(mat_out, b, ra, ra, m_scale * m_aa + c_scale * c_aa)
-    add_block(mat_out, b, ra, rb, m_scale * m_ab + c_scale * c_ab)
-    add_block(mat_out, b, rb, ra, m_scale * m_ba + c_scale * c_ba)
-    add_block(mat_out, b, rb, rb, m_scale * m_bb + c_scale * c_bb)
+    wp.atomic_add(diag_out, b, na, m_scale * m_aa + c_scale * c_aa)
+    wp.atomic_add(diag_out, b, nb, m_scale * m_bb + c_scale * c_bb)
+    wp.atomic_add(offd_out, b, 2 * e, m_scale * m_ab + c_scale * c_ab)
+    wp.atomic_add(offd_out, b, 2 * e + 1, m_scale * m_ba + c_scale * c_ba)

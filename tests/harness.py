@@ -4,7 +4,7 @@ import warp as wp
 
 from flexwarp import se3np
 from flexwarp.kernels.lie import mat66d
-from flexwarp.solver import Workspace, assemble
+from flexwarp.solver import Workspace, assemble, dense_matrix
 
 
 class Evaluator:
@@ -23,7 +23,7 @@ class Evaluator:
         aa = wp.array(vdot[None], dtype=wp.float64, device=dev)
         la = wp.array(np.atleast_1d(lam)[None], dtype=wp.float64, device=dev)
         assemble(m, ws, self.state, p, tan, qa, va, aa, la, *scales, time_offset=time_offset)
-        return ws.resid.numpy()[0].copy(), ws.mat.numpy()[0].copy()
+        return ws.resid.numpy()[0].copy(), dense_matrix(m, ws).numpy()[0].copy()
 
 
 def perturb(pose, q, node_or_coord, k, eps, n_node):
