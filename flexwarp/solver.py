@@ -42,6 +42,7 @@ class SolverOptions:
     rtol: float = 1e-8
     scaled: bool = True
     linear_solver: str = "auto"
+    use_graphs: bool = True
 
     def __post_init__(self):
         if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
@@ -129,6 +130,7 @@ class Workspace:
         self.active = wp.zeros(b, dtype=int, device=dev)
         self.status = wp.zeros(b, dtype=int, device=dev)
         self.iters = wp.zeros(b, dtype=int, device=dev)
+        self.n_active = wp.zeros(1, dtype=int, device=dev)
         self.zeros_nq = z(b, model.nq)
         self.zeros_lam = z(b, max(model.nc, 1))
 
@@ -221,76 +223,115 @@ class GeneralizedAlpha:
         self.beta_p = (1 - self.am) / (h * h * self.beta * (1 - self.af))
         self.gamma_p = self.gamma / (h * self.beta)
         self.s = self.beta * h * h if options.scaled else 1.0
+        self.use_graphs = options.use_graphs
+        self._graph_state = None
 
     def initialize(self, state: State):
         """Consistent initial accelerations and multipliers from [[M, B^T], [B, 0]] [vdot; lam] =
         -[g; d2Phi/de2] (Sec. 5.2), a_0 = vdot_0."""
         m, ws = self.model, self.ws
-        wp.copy(ws.active, wp.array(1 - state.frozen.numpy(), dtype=int, device=m.device))
-        ws.status.zero_()
+        dev = m.device
         wp.copy(state.vdot, ws.zeros_nq)
         wp.copy(state.lam, ws.zeros_lam)
+        wp.launch(integrator.begin_step, dim=m.batch, inputs=[state.frozen, state.lam, state.q],
+                  outputs=[ws.active, ws.status, ws.iters, ws.lam, ws.q, ws.n_active], device=dev)
         assemble(m, ws, state, state.pose, ws.identity_tan, state.q, state.v, state.vdot, state.lam,
                  1.0, 0.0, 1.0, 0.0, acc_level=1)
         linear_solve(m, ws, self.options.linear_solver)
         wp.launch(integrator.newton_update, dim=(m.batch, m.n),
                   inputs=[ws.active, ws.sol, wp.float64(1.0), wp.float64(1.0), wp.float64(0.0), wp.float64(1.0), m.nq],
-                  outputs=[ws.dq, ws.v, state.vdot, state.lam], device=m.device)
+                  outputs=[ws.dq, ws.v, state.vdot, state.lam], device=dev)
         wp.copy(state.a, state.vdot)
-        self._flag_failures(state, ws.status)
+        wp.launch(integrator.end_step, dim=m.batch, inputs=[ws.status, ws.iters, state.time, wp.float64(0.0)],
+                  outputs=[state.frozen, state.status, state.fail_time, state.newton_iters], device=dev)
+
+    # ---- one step = pre, Newton iterations, post; replayed from graphs after the first (eager) step ----
+    def _pre(self, state):
+        m, ws, o = self.model, self.ws, self.options
+        f = wp.float64
+        wp.launch(integrator.begin_step, dim=m.batch, inputs=[state.frozen, state.lam, state.q],
+                  outputs=[ws.active, ws.status, ws.iters, ws.lam, ws.q, ws.n_active], device=m.device)
+        wp.launch(integrator.predict, dim=(m.batch, m.nq),
+                  inputs=[ws.active, state.v, state.vdot, state.a, f(o.dt), f(self.am), f(self.af), f(self.gamma),
+                          f(self.beta)],
+                  outputs=[ws.v, ws.vdot, ws.a_star, ws.dq], device=m.device)
+        self._configure(state)
+
+    def _iteration(self, state):
+        m, ws, o = self.model, self.ws, self.options
+        f = wp.float64
+        h = o.dt
+        wp.launch(integrator.reset_count, dim=1, outputs=[ws.n_active], device=m.device)
+        assemble(m, ws, state, ws.pose, ws.tan, ws.q, ws.v, ws.vdot, ws.lam, self.s, self.s,
+                 self.s * self.beta_p, self.s * self.gamma_p, time_offset=h)
+        linear_solve(m, ws, o.linear_solver)
+        wp.launch(integrator.newton_update, dim=(m.batch, m.n),
+                  inputs=[ws.active, ws.sol, f(h), f(self.beta_p), f(self.gamma_p), f(1.0 / self.s), m.nq],
+                  outputs=[ws.dq, ws.v, ws.vdot, ws.lam], device=m.device)
+        wp.launch(integrator.convergence, dim=m.batch,
+                  inputs=[ws.sol, ws.dq, f(h), m.nq, f(o.atol), f(o.rtol), o.max_iter],
+                  outputs=[ws.active, ws.status, ws.iters, ws.n_active], device=m.device)
+        self._configure(state)
+
+    def _post(self, state):
+        m, ws, o = self.model, self.ws, self.options
+        f = wp.float64
+        wp.launch(integrator.commit, dim=(m.batch, m.n),
+                  inputs=[ws.status, ws.pose, ws.q, ws.v, ws.vdot, ws.a_star, ws.lam, state.frozen,
+                          f((1 - self.af) / (1 - self.am)), f(o.dt), m.n_node, m.nq],
+                  outputs=[state.pose, state.q, state.v, state.vdot, state.a, state.lam, state.time], device=m.device)
+        wp.launch(integrator.end_step, dim=m.batch, inputs=[ws.status, ws.iters, state.time, f(o.dt)],
+                  outputs=[state.frozen, state.status, state.fail_time, state.newton_iters], device=m.device)
 
     def step(self, state: State):
-        """Advances every non-frozen instance by dt, in place."""
-        m, ws, o = self.model, self.ws, self.options
-        dev, b, f = m.device, m.batch, wp.float64
-        h = o.dt
-        wp.copy(ws.active, wp.array(1 - state.frozen.numpy(), dtype=int, device=dev))
-        ws.status.zero_()
-        wp.launch(integrator.predict, dim=(b, m.nq),
-                  inputs=[ws.active, state.v, state.vdot, state.a, f(h), f(self.am), f(self.af), f(self.gamma), f(self.beta)],
-                  outputs=[ws.v, ws.vdot, ws.a_star, ws.dq], device=dev)
-        wp.copy(ws.lam, state.lam)
-        wp.copy(ws.q, state.q)
-        self._configure(state)
-        for it in range(o.max_iter):
-            assemble(m, ws, state, ws.pose, ws.tan, ws.q, ws.v, ws.vdot, ws.lam, self.s, self.s,
-                     self.s * self.beta_p, self.s * self.gamma_p, time_offset=h)
-            linear_solve(m, ws, o.linear_solver)
-            wp.launch(integrator.newton_update, dim=(b, m.n),
-                      inputs=[ws.active, ws.sol, f(h), f(self.beta_p), f(self.gamma_p), f(1.0 / self.s), m.nq],
-                      outputs=[ws.dq, ws.v, ws.vdot, ws.lam], device=dev)
-            wp.launch(integrator.convergence, dim=b,
-                      inputs=[ws.sol, ws.dq, f(h), m.nq, f(o.atol), f(o.rtol), it, o.max_iter],
-                      outputs=[ws.active, ws.status, ws.iters], device=dev)
-            self._configure(state)
-            if not ws.active.numpy().any():
+        """Advances every non-frozen instance by dt, in place. No host synchronisation inside the Newton loop on
+        a GPU with conditional graphs (the whole step is one graph with a device-side while loop); on the CPU
+        the per-iteration launches are replayed from graphs and the loop stops when no instance is active."""
+        if not self.use_graphs or self._graph_state is None or self._graph_state[0] is not state:
+            self._step_eager(state)
+            if self.use_graphs:
+                self._capture(state)
+            return
+        graphs = self._graph_state[1]
+        if "step" in graphs:
+            wp.capture_launch(graphs["step"])
+            return
+        wp.capture_launch(graphs["pre"])
+        for _ in range(self.options.max_iter):
+            wp.capture_launch(graphs["iter"])
+            if self.ws.n_active.numpy()[0] == 0:
                 break
-        wp.launch(integrator.commit, dim=(b, m.n),
-                  inputs=[ws.status, ws.pose, ws.q, ws.v, ws.vdot, ws.a_star, ws.lam, state.frozen,
-                          f((1 - self.af) / (1 - self.am)), f(h), m.n_node, m.nq],
-                  outputs=[state.pose, state.q, state.v, state.vdot, state.a, state.lam, state.time], device=dev)
-        wp.copy(state.newton_iters, ws.iters)
-        self._flag_failures(state, ws.status)
+        wp.capture_launch(graphs["post"])
+
+    def _step_eager(self, state):
+        self._pre(state)
+        for _ in range(self.options.max_iter):
+            self._iteration(state)
+            if self.ws.n_active.numpy()[0] == 0:
+                break
+        self._post(state)
+
+    def _capture(self, state):
+        dev = wp.get_device(self.model.device)
+        graphs = {}
+        if dev.is_cuda and wp.is_conditional_graph_supported():
+            with wp.ScopedCapture(device=dev) as cap:
+                self._pre(state)
+                wp.capture_while(self.ws.n_active, while_body=self._iteration, state=state)
+                self._post(state)
+            graphs["step"] = cap.graph
+        else:
+            for name, fn in (("pre", self._pre), ("iter", self._iteration), ("post", self._post)):
+                with wp.ScopedCapture(device=dev) as cap:
+                    fn(state)
+                graphs[name] = cap.graph
+        self._graph_state = (state, graphs)  # keeps the captured arrays alive
 
     def _configure(self, state):
         m, ws = self.model, self.ws
         wp.launch(integrator.configure, dim=(m.batch, m.n_node + m.n_jcoord),
                   inputs=[ws.active, state.pose, state.q, ws.dq, wp.float64(self.options.dt), m.n_node],
                   outputs=[ws.pose, ws.tan, ws.q], device=m.device)
-
-    def _flag_failures(self, state, status):
-        st = status.numpy()
-        bad = (st != 0) & (state.frozen.numpy() == 0)
-        if bad.any():
-            s = state.status.numpy().copy()
-            s[bad] = st[bad]
-            fr = state.frozen.numpy().copy()
-            fr[bad] = 1
-            ft = state.fail_time.numpy().copy()
-            ft[bad] = state.time.numpy()[bad] + self.options.dt
-            state.status.assign(s)
-            state.frozen.assign(fr)
-            state.fail_time.assign(ft)
 
 
 def solve_static(model: Model, state: State, load_steps: int = 1, max_iter: int = 50, tol: float = 1e-10,

@@ -178,17 +178,19 @@ def convergence(
     nq: int,
     atol: wp.float64,
     rtol: wp.float64,
-    iteration: int,
     max_iter: int,
     # In/out:
     active_io: wp.array(dtype=int),
     status_io: wp.array(dtype=int),
     iters_io: wp.array(dtype=int),
+    n_active_io: wp.array(dtype=int),
 ):
-    """Weighted increment norm sqrt(mean (dx_i / (atol + rtol |h Dq_i|))^2) < 1 (Arnold & Hante 2017)."""
+    """Weighted increment norm sqrt(mean (dx_i / (atol + rtol |h Dq_i|))^2) < 1 (Arnold & Hante 2017).
+    Counts the instances still iterating into n_active_io[0] (reset by reset_count)."""
     b = wp.tid()
     if active_io[b] == 0:
         return
+    iteration = iters_io[b]
     iters_io[b] = iteration + 1
     if status_io[b] != STATUS_OK:
         active_io[b] = 0
@@ -213,6 +215,64 @@ def convergence(
     elif iteration + 1 >= max_iter:
         status_io[b] = STATUS_NOT_CONVERGED
         active_io[b] = 0
+    else:
+        wp.atomic_add(n_active_io, 0, 1)
+
+
+@wp.kernel
+def reset_count(n_active_out: wp.array(dtype=int)):
+    n_active_out[0] = 0
+
+
+@wp.kernel
+def begin_step(
+    frozen_in: wp.array(dtype=int),
+    lam_in: wp.array2d(dtype=wp.float64),
+    q_in: wp.array2d(dtype=wp.float64),
+    # Out:
+    active_out: wp.array(dtype=int),
+    status_out: wp.array(dtype=int),
+    iters_out: wp.array(dtype=int),
+    lam_out: wp.array2d(dtype=wp.float64),
+    q_out: wp.array2d(dtype=wp.float64),
+    n_active_out: wp.array(dtype=int),
+):
+    """Activates the non-frozen instances; the predictor keeps lambda_n and q_n."""
+    b = wp.tid()
+    act = 1 - frozen_in[b]
+    active_out[b] = act
+    status_out[b] = 0
+    iters_out[b] = 0
+    if b == 0:
+        n_active_out[0] = 1
+    for i in range(lam_in.shape[1]):
+        lam_out[b, i] = lam_in[b, i]
+    for i in range(q_in.shape[1]):
+        q_out[b, i] = q_in[b, i]
+
+
+@wp.kernel
+def end_step(
+    status_in: wp.array(dtype=int),
+    iters_in: wp.array(dtype=int),
+    time_in: wp.array(dtype=wp.float64),
+    h: wp.float64,
+    # In/out (state):
+    frozen_io: wp.array(dtype=int),
+    status_io: wp.array(dtype=int),
+    fail_time_io: wp.array(dtype=wp.float64),
+    newton_iters_out: wp.array(dtype=int),
+):
+    """Flags and freezes the instances that failed this step (they keep their last good state)."""
+    b = wp.tid()
+    if frozen_io[b] != 0:
+        return
+    newton_iters_out[b] = iters_in[b]
+    st = status_in[b]
+    if st != STATUS_OK:
+        status_io[b] = st
+        frozen_io[b] = 1
+        fail_time_io[b] = time_in[b] + h
 
 
 @wp.kernel
