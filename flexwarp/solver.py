@@ -118,11 +118,12 @@ class Workspace:
         nz = model.n - 6 * model.n_node
         self.nz = nz
         self.resid = z(b, model.n)
-        self.diag = wp.zeros((b, model.n_node), dtype=mat66d, device=dev)
-        self.offd = wp.zeros((b, max(2 * model.n_elem, 1)), dtype=mat66d, device=dev)
-        self.cpl_col = wp.zeros((b, model.n_node, max(nz, 1)), dtype=vec6d, device=dev)
-        self.cpl_row = wp.zeros((b, model.n_node, max(nz, 1)), dtype=vec6d, device=dev)
-        self.border = z(b, nz, nz)
+        # block storage, batch-last (see kernels.blocks)
+        self.diag = wp.zeros((model.n_node, b), dtype=mat66d, device=dev)
+        self.offd = wp.zeros((max(2 * model.n_elem, 1), b), dtype=mat66d, device=dev)
+        self.cpl_col = wp.zeros((model.n_node, max(nz, 1), b), dtype=vec6d, device=dev)
+        self.cpl_row = wp.zeros((model.n_node, max(nz, 1), b), dtype=vec6d, device=dev)
+        self.border = z(max(nz, 1), max(nz, 1), b)
         self.sol = z(b, model.n)
         self.mat = None  # dense matrix, allocated by the dense path only
         self.plan = None
@@ -141,28 +142,27 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
     dev = model.device
     b = model.batch
     f = wp.float64
-    wp.launch(blocks.clear_system, dim=(b, max(model.n, 2 * model.n_elem)),
-              inputs=[ws.active, model.n_node, model.n_elem],
-              outputs=[ws.resid, ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border], device=dev)
+    for arr in (ws.resid, ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border):
+        arr.zero_()
     g = wp.vec3d(*model.gravity)
     if model.n_elem:
-        wp.launch(assembly.beam_elements, dim=(b, model.n_elem),
+        wp.launch(assembly.beam_elements, dim=(model.n_elem, b),
                   inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, model.elem_mass,
                           int(model.inertia == "consistent"), g, ws.active, pose, tan, f(res_scale), f(k_scale)],
                   outputs=[ws.resid, ws.diag, ws.offd], device=dev)
         if model.inertia == "consistent":
             from flexwarp.kernels import inertia
 
-            wp.launch(inertia.beam_inertia_consistent, dim=(b, model.n_elem),
+            wp.launch(inertia.beam_inertia_consistent, dim=(model.n_elem, b),
                       inputs=[model.elem_node, model.elem_length, model.elem_mass, ws.active, pose, v, vdot,
                               f(res_scale), f(m_scale), f(c_scale)],
                       outputs=[ws.resid, ws.diag, ws.offd], device=dev)
-    wp.launch(assembly.nodes, dim=(b, model.n_node),
+    wp.launch(assembly.nodes, dim=(model.n_node, b),
               inputs=[model.node_mass, model.node_load, g, ws.active, pose, tan, v, vdot, state.load_factor,
                       f(res_scale), f(k_scale), f(m_scale), f(c_scale)],
               outputs=[ws.resid, ws.diag], device=dev)
     if model.n_joint:
-        wp.launch(assembly.joints, dim=(b, model.n_joint),
+        wp.launch(assembly.joints, dim=(model.n_joint, b),
                   inputs=[model.joint_parent, model.joint_child, model.joint_ncoord, model.joint_coord_adr,
                           model.joint_drive, model.joint_frame_parent, model.joint_frame_child, model.joint_axes,
                           model.joint_damping, model.drive_params, model.n_node, model.nq, model.n_jcoord, ws.active,
@@ -193,9 +193,9 @@ def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
         else:
             dev = model.device
             ws.plan = {k: wp.array(v.astype(np.int32), dtype=int, device=dev) for k, v in plan.items()}
-            ws.lmat = wp.zeros((model.batch, model.n_node), dtype=mat66d, device=dev)
-            ws.gvec = wp.zeros((model.batch, model.n_node), dtype=vec6d, device=dev)
-            ws.gmat = wp.zeros((model.batch, model.n_node, max(ws.nz, 1)), dtype=vec6d, device=dev)
+            ws.lmat = wp.zeros((model.n_node, model.batch), dtype=mat66d, device=dev)
+            ws.gvec = wp.zeros((model.n_node, model.batch), dtype=vec6d, device=dev)
+            ws.gmat = wp.zeros((model.n_node, max(ws.nz, 1), model.batch), dtype=vec6d, device=dev)
     if method == "dense" or ws.plan is None:
         mat = dense_matrix(model, ws)
         wp.launch(blocks.dense_solve, dim=model.batch, inputs=[ws.active, ws.resid, mat],

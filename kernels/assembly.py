@@ -1,9 +1,9 @@
 """Residual and iteration-matrix assembly for the Lie-group generalized-alpha Newton step.
 
-Every kernel covers the whole batch: dim = (batch, items). The iteration matrix is stored by blocks
-(kernels.blocks): node diagonal blocks `diag` (B, nn) 6x6, element off-diagonal blocks `offd` (B, 2 ne) 6x6
-([2e] = rows A cols B, [2e + 1] = rows B cols A), the node/border couplings `cpl_col` (node rows x border column z)
-and `cpl_row` (border row z x node columns), (B, nn, nz) vec6, and the dense border `border` (B, nz, nz) over the
+Every kernel covers the whole batch: dim = (items, batch), so that neighbouring threads are instances. The iteration matrix is stored by blocks
+(kernels.blocks), batch-last: node diagonal blocks `diag` (nn, B) 6x6, element off-diagonal blocks `offd` (2 ne, B)
+6x6 ([2e] = rows A cols B, [2e + 1] = rows B cols A), the node/border couplings `cpl_col` (node rows x border column z)
+and `cpl_row` (border row z x node columns), (nn, nz, B) vec6, and the dense border `border` (nz, nz, B) over the
 passive joint coordinates and the multipliers (border index z = global index - 6 nn). Dynamic rows are multiplied by the scale
 s = beta h^2 (formulation Sec. 4.3, D_L); multiplier columns are in scaled units y = s dlambda (D_R),
 so the constraint blocks B^T appear unscaled. Per-instance parameters have a leading dimension of 1 or
@@ -111,7 +111,7 @@ def beam_elements(
     diag_out: wp.array2d(dtype=mat66d),
     offd_out: wp.array2d(dtype=mat66d),
 ):
-    b, e = wp.tid()
+    e, b = wp.tid()  # dim = (n_elem, batch): neighbouring threads are instances
     if active_in[b] == 0:
         return
     na = elem_node[e, 0]
@@ -137,10 +137,10 @@ def beam_elements(
         k_bb = k_bb + kgb
     add6(resid_out, b, ra, res_scale * fa)
     add6(resid_out, b, rb, res_scale * fb)
-    wp.atomic_add(diag_out, b, na, k_scale * (k_aa * ta))
-    wp.atomic_add(diag_out, b, nb, k_scale * (k_bb * tb))
-    wp.atomic_add(offd_out, b, 2 * e, k_scale * (k_ab * tb))
-    wp.atomic_add(offd_out, b, 2 * e + 1, k_scale * (k_ba * ta))
+    wp.atomic_add(diag_out, na, b, k_scale * (k_aa * ta))
+    wp.atomic_add(diag_out, nb, b, k_scale * (k_bb * tb))
+    wp.atomic_add(offd_out, 2 * e, b, k_scale * (k_ab * tb))
+    wp.atomic_add(offd_out, 2 * e + 1, b, k_scale * (k_ba * ta))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -187,7 +187,7 @@ def nodes(
     resid_out: wp.array2d(dtype=wp.float64),
     diag_out: wp.array2d(dtype=mat66d),
 ):
-    b, i = wp.tid()
+    i, b = wp.tid()
     if active_in[b] == 0:
         return
     r0 = 6 * i
@@ -198,7 +198,7 @@ def nodes(
     load = node_load[b % node_load.shape[0], i] * load_factor_in[b]
     fl, kl = dead_load(rm, lie.lin(load), lie.ang(load))
     add6(resid_out, b, r0, res_scale * (f - fl))
-    wp.atomic_add(diag_out, b, i, m_scale * m6 + c_scale * c_t + k_scale * ((k + kl) * tan_in[b, i]))
+    wp.atomic_add(diag_out, i, b, m_scale * m6 + c_scale * c_t + k_scale * ((k + kl) * tan_in[b, i]))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -324,7 +324,7 @@ def joints(
     cpl_row_out: wp.array3d(dtype=vec6d),
     border_out: wp.array3d(dtype=wp.float64),
 ):
-    b, j = wp.tid()
+    j, b = wp.tid()
     if active_in[b] == 0:
         return
     pa = joint_parent[j]
@@ -373,14 +373,14 @@ def joints(
         add6(resid_out, b, 6 * pa, res_scale * (wp.transpose(ba) * lam))
         bat = ba * tan_in[b, pa]
         for k in range(6):
-            cpl_col_out[b, pa, zrow + k] = matrow(ba, k)  # column of B_A^T
-            cpl_row_out[b, pa, zrow + k] = matrow(bat, k)
+            cpl_col_out[pa, zrow + k, b] = matrow(ba, k)  # column of B_A^T
+            cpl_row_out[pa, zrow + k, b] = matrow(bat, k)
     if pc >= 0:
         add6(resid_out, b, 6 * pc, res_scale * (wp.transpose(bb) * lam))
         bbt = bb * tan_in[b, pc]
         for k in range(6):
-            cpl_col_out[b, pc, zrow + k] = matrow(bb, k)
-            cpl_row_out[b, pc, zrow + k] = matrow(bbt, k)
+            cpl_col_out[pc, zrow + k, b] = matrow(bb, k)
+            cpl_row_out[pc, zrow + k, b] = matrow(bbt, k)
     if kind == DRIVE_PASSIVE:
         damp = joint_damping[b % joint_damping.shape[0], j]
         btl = wp.transpose(bq) * lam
@@ -390,7 +390,7 @@ def joints(
             # joint row: B_q^T lambda + c qdot - tau = 0
             resid_out[b, col] = resid_out[b, col] + res_scale * (btl[c] + damp[c] * qdot - joint_force_in[b, adr + c])
             zc = adr + c
-            border_out[b, zc, zc] = border_out[b, zc, zc] + c_scale * damp[c]
+            border_out[zc, zc, b] = border_out[zc, zc, b] + c_scale * damp[c]
             for k in range(6):
-                border_out[b, zc, zrow + k] = bq[k, c]
-                border_out[b, zrow + k, zc] = bq[k, c]
+                border_out[zc, zrow + k, b] = bq[k, c]
+                border_out[zrow + k, zc, b] = bq[k, c]

@@ -2,6 +2,9 @@
 blocks eliminated leaves-first along the beam forest, bordered by the joint coordinates and multipliers) and the
 dense LU reference (scattered from the same blocks). One thread per instance; no host round trips.
 
+Block arrays are stored batch-last ([node, instance], [node, z, instance]) so that neighbouring threads
+(instances) touch neighbouring memory on a GPU.
+
 Structured path, with S = [[A, D], [C, Z]] (A: node blocks, Z: border), per node i in elimination order with
 parent p (the neighbour eliminated later):  g_i = A_ii^-1 r_i, G_i = A_ii^-1 D_i, L_i = A_ii^-1 A_ip;
 A_pp -= A_pi L_i, D_p -= A_pi G_i, r_p -= A_pi g_i, C_p -= C_i L_i, Z -= C_i G_i, r_z -= C_i g_i.
@@ -14,38 +17,6 @@ from flexwarp.kernels.lie import mat66d, vec6d
 wp.set_module_options({"enable_backward": False})
 
 STATUS_SINGULAR = wp.constant(3)
-
-
-@wp.kernel
-def clear_system(
-    active_in: wp.array(dtype=int),
-    n_node: int,
-    n_elem: int,
-    # Out:
-    resid_out: wp.array2d(dtype=wp.float64),
-    diag_out: wp.array2d(dtype=mat66d),
-    offd_out: wp.array2d(dtype=mat66d),
-    cpl_col_out: wp.array3d(dtype=vec6d),
-    cpl_row_out: wp.array3d(dtype=vec6d),
-    border_out: wp.array3d(dtype=wp.float64),
-):
-    """dim = (batch, max(n, ...)): zeroes everything of active instances."""
-    b, i = wp.tid()
-    if active_in[b] == 0:
-        return
-    nz = border_out.shape[1]
-    if i < resid_out.shape[1]:
-        resid_out[b, i] = wp.float64(0.0)
-    if i < n_node:
-        diag_out[b, i] = mat66d()
-        for z in range(nz):
-            cpl_col_out[b, i, z] = vec6d()
-            cpl_row_out[b, i, z] = vec6d()
-    if i < 2 * n_elem:
-        offd_out[b, i] = mat66d()
-    if i < nz:
-        for z in range(nz):
-            border_out[b, i, z] = wp.float64(0.0)
 
 
 @wp.kernel
@@ -69,35 +40,35 @@ def scatter_dense(
     n = mat_out.shape[1]
     for j in range(n):
         mat_out[b, i, j] = wp.float64(0.0)
-    nz = border_in.shape[1]
+    nz = border_in.shape[0]
     c0 = 6 * n_node
     if i < c0:
         node = i / 6
         r = i - 6 * node
-        d = diag_in[b, node]
+        d = diag_in[node, b]
         for c in range(6):
             mat_out[b, i, 6 * node + c] = d[r, c]
         for e in range(n_elem):
             na = elem_node[e, 0]
             nb = elem_node[e, 1]
             if na == node:
-                m = offd_in[b, 2 * e]
+                m = offd_in[2 * e, b]
                 for c in range(6):
                     mat_out[b, i, 6 * nb + c] = mat_out[b, i, 6 * nb + c] + m[r, c]
             if nb == node:
-                m = offd_in[b, 2 * e + 1]
+                m = offd_in[2 * e + 1, b]
                 for c in range(6):
                     mat_out[b, i, 6 * na + c] = mat_out[b, i, 6 * na + c] + m[r, c]
         for z in range(nz):
-            mat_out[b, i, c0 + z] = cpl_col_in[b, node, z][r]
+            mat_out[b, i, c0 + z] = cpl_col_in[node, z, b][r]
     else:
         z = i - c0
         for node in range(n_node):
-            v = cpl_row_in[b, node, z]
+            v = cpl_row_in[node, z, b]
             for c in range(6):
                 mat_out[b, i, 6 * node + c] = v[c]
         for zz in range(nz):
-            mat_out[b, i, c0 + zz] = border_in[b, z, zz]
+            mat_out[b, i, c0 + zz] = border_in[z, zz, b]
 
 
 @wp.func
@@ -134,6 +105,43 @@ def lu_solve_inplace(a: wp.array3d(dtype=wp.float64), x: wp.array2d(dtype=wp.flo
         for j in range(i + 1, n):
             s = s - a[b, i, j] * x[b, x0 + j]
         x[b, x0 + i] = s / a[b, i, i]
+    return 1
+
+
+@wp.func
+def lu_solve_border(a: wp.array3d(dtype=wp.float64), x: wp.array2d(dtype=wp.float64), b: int, n: int, x0: int):
+    """As lu_solve_inplace for the batch-last border a[i, j, b] (coalesced across instances on a GPU)."""
+    for k in range(n):
+        p = int(k)
+        best = wp.abs(a[k, k, b])
+        for i in range(k + 1, n):
+            v = wp.abs(a[i, k, b])
+            if v > best:
+                best = v
+                p = i
+        if not (best > wp.float64(0.0)) or not wp.isfinite(best):
+            return 0
+        if p != k:
+            for j in range(n):
+                tmp = a[k, j, b]
+                a[k, j, b] = a[p, j, b]
+                a[p, j, b] = tmp
+            tmp = x[b, x0 + k]
+            x[b, x0 + k] = x[b, x0 + p]
+            x[b, x0 + p] = tmp
+        piv = a[k, k, b]
+        for i in range(k + 1, n):
+            f = a[i, k, b] / piv
+            if f != wp.float64(0.0):
+                for j in range(k + 1, n):
+                    a[i, j, b] = a[i, j, b] - f * a[k, j, b]
+                x[b, x0 + i] = x[b, x0 + i] - f * x[b, x0 + k]
+    for ii in range(n):
+        i = n - 1 - ii
+        s = x[b, x0 + i]
+        for j in range(i + 1, n):
+            s = s - a[i, j, b] * x[b, x0 + j]
+        x[b, x0 + i] = s / a[i, i, b]
     return 1
 
 
@@ -224,61 +232,61 @@ def structured_solve(
     b = wp.tid()
     if active_in[b] == 0:
         return
-    nz = border_io.shape[1]
+    nz = border_io.shape[0]
     c0 = 6 * n_node
     for z in range(nz):
         sol_out[b, c0 + z] = -resid_in[b, c0 + z]
     # rhs of the nodes lives in gvec until eliminated
     for n0 in range(n_node):
         q0 = 6 * n0
-        gvec[b, n0] = -vec6d(resid_in[b, q0], resid_in[b, q0 + 1], resid_in[b, q0 + 2], resid_in[b, q0 + 3],
+        gvec[n0, b] = -vec6d(resid_in[b, q0], resid_in[b, q0 + 1], resid_in[b, q0 + 2], resid_in[b, q0 + 3],
                              resid_in[b, q0 + 4], resid_in[b, q0 + 5])
     for k in range(n_node):
         i = elim_order[k]
         p = elim_parent[i]
-        ainv, ok = inverse6(diag_io[b, i])
+        ainv, ok = inverse6(diag_io[i, b])
         if ok == 0:
             status_out[b] = STATUS_SINGULAR
             return
-        g = ainv * gvec[b, i]
-        gvec[b, i] = g
+        g = ainv * gvec[i, b]
+        gvec[i, b] = g
         coupled = elim_coupled[i]
         if coupled != 0:
             for z in range(nz):
-                gmat[b, i, z] = ainv * cpl_col_io[b, i, z]
+                gmat[i, z, b] = ainv * cpl_col_io[i, z, b]
         if p >= 0:
-            a_ip = offd_in[b, elim_ip[i]]
-            a_pi = offd_in[b, elim_pi[i]]
+            a_ip = offd_in[elim_ip[i], b]
+            a_pi = offd_in[elim_pi[i], b]
             li = ainv * a_ip
-            lmat[b, i] = li
-            diag_io[b, p] = diag_io[b, p] - a_pi * li
-            gvec[b, p] = gvec[b, p] - a_pi * g
+            lmat[i, b] = li
+            diag_io[p, b] = diag_io[p, b] - a_pi * li
+            gvec[p, b] = gvec[p, b] - a_pi * g
             if coupled != 0:
                 lt = wp.transpose(li)
                 for z in range(nz):
-                    cpl_col_io[b, p, z] = cpl_col_io[b, p, z] - a_pi * gmat[b, i, z]
-                    cpl_row_io[b, p, z] = cpl_row_io[b, p, z] - lt * cpl_row_io[b, i, z]
+                    cpl_col_io[p, z, b] = cpl_col_io[p, z, b] - a_pi * gmat[i, z, b]
+                    cpl_row_io[p, z, b] = cpl_row_io[p, z, b] - lt * cpl_row_io[i, z, b]
         if coupled != 0:
             for z1 in range(nz):
-                crow = cpl_row_io[b, i, z1]
+                crow = cpl_row_io[i, z1, b]
                 sol_out[b, c0 + z1] = sol_out[b, c0 + z1] - wp.dot(crow, g)
                 for z2 in range(nz):
-                    border_io[b, z1, z2] = border_io[b, z1, z2] - wp.dot(crow, gmat[b, i, z2])
+                    border_io[z1, z2, b] = border_io[z1, z2, b] - wp.dot(crow, gmat[i, z2, b])
     if nz > 0:
-        if lu_solve_inplace(border_io, sol_out, b, nz, c0) == 0:
+        if lu_solve_border(border_io, sol_out, b, nz, c0) == 0:
             status_out[b] = STATUS_SINGULAR
             return
     for kk in range(n_node):
         ni = elim_order[n_node - 1 - kk]
         np_ = elim_parent[ni]
-        x = gvec[b, ni]
+        x = gvec[ni, b]
         if np_ >= 0:
             r1 = 6 * np_
             xp = vec6d(sol_out[b, r1], sol_out[b, r1 + 1], sol_out[b, r1 + 2], sol_out[b, r1 + 3], sol_out[b, r1 + 4],
                        sol_out[b, r1 + 5])
-            x = x - lmat[b, ni] * xp
+            x = x - lmat[ni, b] * xp
         if elim_coupled[ni] != 0:
             for zb in range(nz):
-                x = x - gmat[b, ni, zb] * sol_out[b, c0 + zb]
+                x = x - gmat[ni, zb, b] * sol_out[b, c0 + zb]
         for c in range(6):
             sol_out[b, 6 * ni + c] = x[c]

@@ -31,7 +31,7 @@ def beam_inertia_consistent(
     diag_out: wp.array2d(dtype=mat66d),
     offd_out: wp.array2d(dtype=mat66d),
 ):
-    b, e = wp.tid()
+    e, b = wp.tid()
     if active_in[b] == 0:
         return
     na = elem_node[e, 0]
@@ -50,7 +50,7 @@ def beam_inertia_consistent(
     )
     add6(resid_out, b, ra, res_scale * fa)
     add6(resid_out, b, rb, res_scale * fb)
-    wp.atomic_add(diag_out, b, na, m_scale * m_aa + c_scale * c_aa)
-    wp.atomic_add(diag_out, b, nb, m_scale * m_bb + c_scale * c_bb)
-    wp.atomic_add(offd_out, b, 2 * e, m_scale * m_ab + c_scale * c_ab)
-    wp.atomic_add(offd_out, b, 2 * e + 1, m_scale * m_ba + c_scale * c_ba)
+    wp.atomic_add(diag_out, na, b, m_scale * m_aa + c_scale * c_aa)
+    wp.atomic_add(diag_out, nb, b, m_scale * m_bb + c_scale * c_bb)
+    wp.atomic_add(offd_out, 2 * e, b, m_scale * m_ab + c_scale * c_ab)
+    wp.atomic_add(offd_out, 2 * e + 1, b, m_scale * m_ba + c_scale * c_ba)
