@@ -93,6 +93,7 @@ def main(argv=None):
     p.add_argument("--check", action="store_true")
     p.add_argument("--record", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "RESULTS.md"))
     p.add_argument("--time-budget", type=float, default=1e9, help="stop starting new cases after this many s")
+    p.add_argument("--chart", help="log-log PNG of time per instance-step against elements per link, one line per batch")
     a = p.parse_args(argv)
     wp.init()
     dev = wp.get_device(a.device)
@@ -103,7 +104,7 @@ def main(argv=None):
             "| model | dt [s] | batch | instance-steps/s | us/step | warm-up [s] | Newton it | ok | mem/instance [KiB] | max |tip - CPU| [m] |\n"
             "|---|---|---|---|---|---|---|---|---|---|\n")
     print(head, end="", flush=True)
-    lines, refs, start = [], {}, time.perf_counter()
+    lines, refs, start, results = [], {}, time.perf_counter(), []
     for name in a.models.split(","):
         for dt in [float(x) for x in a.dt.split(",")]:
             for batch in [int(x) for x in a.batches.split(",")]:
@@ -120,10 +121,38 @@ def main(argv=None):
                         f"{r['iters']:.2f} | {r['ok']}/{batch} | {r['mem_kb']:.1f} | {err} |")
                 print(line, flush=True)
                 lines.append(line)
+                results.append(r)
     if a.record:
         with open(a.record, "a") as f:
             f.write(head + "\n".join(lines) + "\n")
+    if a.chart:
+        growth_chart(results, a.chart, devname)
     return 0
+
+
+def growth_chart(results, path, devname):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for dt in sorted({r["dt"] for r in results}):
+        for batch in sorted({r["batch"] for r in results}):
+            pts = sorted((parse_model(r["model"])[1], 1e6 / r["rate"]) for r in results
+                         if r["batch"] == batch and r["dt"] == dt and r["model"].startswith("FF"))
+            if len(pts) > 1:
+                x, y = zip(*pts)
+                ax.loglog(x, y, "o-", label=f"batch {batch}, h = {dt:g}")
+    xs = [1, 40]
+    ax.set_xlabel("elements per link")
+    ax.set_ylabel("time per instance-step [us]")
+    ax.set_title(f"FF growth on {devname}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

@@ -57,7 +57,8 @@ class SolverOptions:
 
 def elimination_plan(model: Model):
     """Leaves-first elimination order of the node blocks along the beam forest (None if the element graph has a
-    cycle). Returns dict of int arrays: order, parent, ip, pi (offd indices of A_ip, A_pi), coupled."""
+    cycle). Returns dict of int arrays: order, parent, ip, pi (offd indices of A_ip, A_pi), ncols/cols (the border
+    columns each node's coupling blocks can fill)."""
     nn = model.n_node
     en = model.elem_node.numpy()[: model.n_elem] if model.n_elem else np.zeros((0, 2), int)
     adj = [[] for _ in range(nn)]
@@ -89,15 +90,22 @@ def elimination_plan(model: Model):
         if e >= 0:
             a = en[e][0]
             ip[i], pi[i] = (2 * e, 2 * e + 1) if a == i else (2 * e + 1, 2 * e)
-    coupled = np.zeros(nn, int)
+    # border columns (multipliers of the joints on a node, plus the fill from its eliminated children)
+    cols = [set() for _ in range(nn)]
     jp, jc = model.joint_parent.numpy()[: model.n_joint], model.joint_child.numpy()[: model.n_joint]
-    for n in list(jp) + list(jc):
-        if n >= 0:
-            coupled[n] = 1
+    for j in range(model.n_joint):
+        for n in (jp[j], jc[j]):
+            if n >= 0:
+                cols[n].update(model.n_jcoord + 6 * j + k for k in range(6))
     for i in order:
-        if parent[i] >= 0 and coupled[i]:
-            coupled[parent[i]] = 1
-    return dict(order=np.array(order), parent=parent, ip=ip, pi=pi, coupled=coupled)
+        if parent[i] >= 0:
+            cols[parent[i]] |= cols[i]
+    width = max(1, max(len(c) for c in cols))
+    col_arr = np.zeros((nn, width), int)
+    for i, c in enumerate(cols):
+        col_arr[i, : len(c)] = sorted(c)
+    return dict(order=np.array(order), parent=parent, ip=ip, pi=pi, ncols=np.array([len(c) for c in cols]),
+                cols=col_arr)
 
 
 class Workspace:
@@ -203,7 +211,7 @@ def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
         return
     p = ws.plan
     wp.launch(blocks.structured_solve, dim=model.batch,
-              inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["coupled"], model.n_node, ws.active, ws.resid,
+              inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], model.n_node, ws.active, ws.resid,
                       ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border, ws.lmat, ws.gvec, ws.gmat],
               outputs=[ws.sol, ws.status], device=model.device)
 

@@ -8,7 +8,7 @@ Block arrays are stored batch-last ([node, instance], [node, z, instance]) so th
 Structured path, with S = [[A, D], [C, Z]] (A: node blocks, Z: border), per node i in elimination order with
 parent p (the neighbour eliminated later):  g_i = A_ii^-1 r_i, G_i = A_ii^-1 D_i, L_i = A_ii^-1 A_ip;
 A_pp -= A_pi L_i, D_p -= A_pi G_i, r_p -= A_pi g_i, C_p -= C_i L_i, Z -= C_i G_i, r_z -= C_i g_i.
-Then Z z = r_z (dense LU, partial pivoting) and x_i = g_i - L_i x_p - G_i z in reverse order.
+Only the structurally non-zero border columns of D_i, C_i are visited. Then Z z = r_z (dense LU, partial pivoting) and x_i = g_i - L_i x_p - G_i z in reverse order.
 """
 import warp as wp
 
@@ -210,7 +210,8 @@ def structured_solve(
     elim_parent: wp.array(dtype=int),
     elim_ip: wp.array(dtype=int),
     elim_pi: wp.array(dtype=int),
-    elim_coupled: wp.array(dtype=int),
+    elim_ncols: wp.array(dtype=int),
+    elim_cols: wp.array2d(dtype=int),
     n_node: int,
     # In:
     active_in: wp.array(dtype=int),
@@ -250,10 +251,10 @@ def structured_solve(
             return
         g = ainv * gvec[i, b]
         gvec[i, b] = g
-        coupled = elim_coupled[i]
-        if coupled != 0:
-            for z in range(nz):
-                gmat[i, z, b] = ainv * cpl_col_io[i, z, b]
+        ncol = elim_ncols[i]  # border columns that can be non-zero in D_i, C_i (structural, host-computed)
+        for zi in range(ncol):
+            z = elim_cols[i, zi]
+            gmat[i, z, b] = ainv * cpl_col_io[i, z, b]
         if p >= 0:
             a_ip = offd_in[elim_ip[i], b]
             a_pi = offd_in[elim_pi[i], b]
@@ -261,17 +262,18 @@ def structured_solve(
             lmat[i, b] = li
             diag_io[p, b] = diag_io[p, b] - a_pi * li
             gvec[p, b] = gvec[p, b] - a_pi * g
-            if coupled != 0:
-                lt = wp.transpose(li)
-                for z in range(nz):
-                    cpl_col_io[p, z, b] = cpl_col_io[p, z, b] - a_pi * gmat[i, z, b]
-                    cpl_row_io[p, z, b] = cpl_row_io[p, z, b] - lt * cpl_row_io[i, z, b]
-        if coupled != 0:
-            for z1 in range(nz):
-                crow = cpl_row_io[i, z1, b]
-                sol_out[b, c0 + z1] = sol_out[b, c0 + z1] - wp.dot(crow, g)
-                for z2 in range(nz):
-                    border_io[z1, z2, b] = border_io[z1, z2, b] - wp.dot(crow, gmat[i, z2, b])
+            lt = wp.transpose(li)
+            for zi in range(ncol):
+                z = elim_cols[i, zi]
+                cpl_col_io[p, z, b] = cpl_col_io[p, z, b] - a_pi * gmat[i, z, b]
+                cpl_row_io[p, z, b] = cpl_row_io[p, z, b] - lt * cpl_row_io[i, z, b]
+        for zi1 in range(ncol):
+            z1 = elim_cols[i, zi1]
+            crow = cpl_row_io[i, z1, b]
+            sol_out[b, c0 + z1] = sol_out[b, c0 + z1] - wp.dot(crow, g)
+            for zi2 in range(ncol):
+                z2 = elim_cols[i, zi2]
+                border_io[z1, z2, b] = border_io[z1, z2, b] - wp.dot(crow, gmat[i, z2, b])
     if nz > 0:
         if lu_solve_border(border_io, sol_out, b, nz, c0) == 0:
             status_out[b] = STATUS_SINGULAR
@@ -285,8 +287,8 @@ def structured_solve(
             xp = vec6d(sol_out[b, r1], sol_out[b, r1 + 1], sol_out[b, r1 + 2], sol_out[b, r1 + 3], sol_out[b, r1 + 4],
                        sol_out[b, r1 + 5])
             x = x - lmat[ni, b] * xp
-        if elim_coupled[ni] != 0:
-            for zb in range(nz):
-                x = x - gmat[ni, zb, b] * sol_out[b, c0 + zb]
+        for zk in range(elim_ncols[ni]):
+            zb = elim_cols[ni, zk]
+            x = x - gmat[ni, zb, b] * sol_out[b, c0 + zb]
         for c in range(6):
             sol_out[b, 6 * ni + c] = x[c]
