@@ -43,9 +43,9 @@ def arrays_bytes(*objs):
     for o in objs:
         for v in vars(o).values():
             if isinstance(v, wp.array):
-                total += v.capacity
+                total += getattr(v, "storage", v).capacity
             elif isinstance(v, dict):
-                total += sum(a.capacity for a in v.values() if isinstance(a, wp.array))
+                total += sum(getattr(a, 'storage', a).capacity for a in v.values() if isinstance(a, wp.array))
     return total
 
 

@@ -108,6 +108,22 @@ def elimination_plan(model: Model):
                 cols=col_arr)
 
 
+def block_array(shape, dtype, device):
+    """Array indexed batch-last [..., instance]. On a GPU it is stored batch-last (coalesced across threads); on
+    the CPU, where one thread walks one instance's blocks, it is stored batch-first and viewed transposed."""
+    if wp.get_device(device).is_cuda:
+        return wp.zeros(shape, dtype=dtype, device=device)
+    nd = len(shape)
+    base = wp.zeros((shape[-1],) + tuple(shape[:-1]), dtype=dtype, device=device)
+    view = base.transpose(tuple(range(1, nd)) + (0,))
+    view.storage = base  # contiguous storage, for memsets (graph capture zeroes contiguous arrays only)
+    return view
+
+
+def zero(arr):
+    getattr(arr, "storage", arr).zero_()
+
+
 class Workspace:
     """Scratch arrays of the Newton loop (kept out of State; allocated once)."""
 
@@ -126,12 +142,12 @@ class Workspace:
         nz = model.n - 6 * model.n_node
         self.nz = nz
         self.resid = z(b, model.n)
-        # block storage, batch-last (see kernels.blocks)
-        self.diag = wp.zeros((model.n_node, b), dtype=mat66d, device=dev)
-        self.offd = wp.zeros((max(2 * model.n_elem, 1), b), dtype=mat66d, device=dev)
-        self.cpl_col = wp.zeros((model.n_node, max(nz, 1), b), dtype=vec6d, device=dev)
-        self.cpl_row = wp.zeros((model.n_node, max(nz, 1), b), dtype=vec6d, device=dev)
-        self.border = z(max(nz, 1), max(nz, 1), b)
+        # block storage, indexed batch-last (see kernels.blocks)
+        self.diag = block_array((model.n_node, b), mat66d, dev)
+        self.offd = block_array((max(2 * model.n_elem, 1), b), mat66d, dev)
+        self.cpl_col = block_array((model.n_node, max(nz, 1), b), vec6d, dev)
+        self.cpl_row = block_array((model.n_node, max(nz, 1), b), vec6d, dev)
+        self.border = block_array((max(nz, 1), max(nz, 1), b), wp.float64, dev)
         self.sol = z(b, model.n)
         self.mat = None  # dense matrix, allocated by the dense path only
         self.plan = None
@@ -151,7 +167,7 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
     b = model.batch
     f = wp.float64
     for arr in (ws.resid, ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border):
-        arr.zero_()
+        zero(arr)
     g = wp.vec3d(*model.gravity)
     if model.n_elem:
         wp.launch(assembly.beam_elements, dim=(model.n_elem, b),
@@ -201,9 +217,9 @@ def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
         else:
             dev = model.device
             ws.plan = {k: wp.array(v.astype(np.int32), dtype=int, device=dev) for k, v in plan.items()}
-            ws.lmat = wp.zeros((model.n_node, model.batch), dtype=mat66d, device=dev)
-            ws.gvec = wp.zeros((model.n_node, model.batch), dtype=vec6d, device=dev)
-            ws.gmat = wp.zeros((model.n_node, max(ws.nz, 1), model.batch), dtype=vec6d, device=dev)
+            ws.lmat = block_array((model.n_node, model.batch), mat66d, dev)
+            ws.gvec = block_array((model.n_node, model.batch), vec6d, dev)
+            ws.gmat = block_array((model.n_node, max(ws.nz, 1), model.batch), vec6d, dev)
     if method == "dense" or ws.plan is None:
         mat = dense_matrix(model, ws)
         wp.launch(blocks.dense_solve, dim=model.batch, inputs=[ws.active, ws.resid, mat],
