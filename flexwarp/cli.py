@@ -56,21 +56,33 @@ def build_parser():
     t.add_argument("--out-dir", default="results", help="where --study writes its table, npz files and figure")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=_two_link)
-    s = sub.add_parser("sweep", help="Monte-Carlo design sweep from a TOML config", add_help=False)
-    s.set_defaults(func=None)
+    for name, text in EXTERNAL.items():
+        sub.add_parser(name, help=text[1], add_help=False)
     return p
+
+
+# subcommands implemented in their own modules: name -> (module, help); each module has main(argv) -> int
+EXTERNAL = {
+    "sweep": ("flexwarp.sweep", "Monte-Carlo design sweep from a TOML config"),
+    "run": ("flexwarp.scenefile", "run a TOML scene file"),
+    "plot": ("flexwarp.scenefile", "plot a run file"),
+    "advise": ("flexwarp.advise", "cheapest model that meets a tolerance"),
+}
 
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] == "sweep":
-        from flexwarp import sweep
+    if argv and argv[0] in EXTERNAL:
+        import importlib
 
-        return sweep.main(argv[1:])
+        mod = importlib.import_module(EXTERNAL[argv[0]][0])
+        entry = getattr(mod, f"main_{argv[0]}", None) or mod.main
+        try:
+            return entry(argv[1:])
+        except InputError as e:
+            print(f"flexwarp: error: {e}", file=sys.stderr)
+            return 2
     args = build_parser().parse_args(argv)
-    import warp as wp
-
-    wp.config.quiet = True
     try:
         if args.batch < 1 if hasattr(args, "batch") else False:
             raise InputError(f"--batch must be >= 1, got {args.batch}")
