@@ -145,6 +145,20 @@ class Workspace:
         # block storage, indexed batch-last (see kernels.blocks)
         self.diag = block_array((model.n_node, b), mat66d, dev)
         self.offd = block_array((max(2 * model.n_elem, 1), b), mat66d, dev)
+        self.ediag = block_array((max(2 * model.n_elem, 1), b), mat66d, dev)
+        self.eres = block_array((max(2 * model.n_elem, 1), b), vec6d, dev)
+        # element slots of each node ([2e] = node A of element e, [2e + 1] = node B)
+        en = model.elem_node.numpy()[: model.n_elem]
+        slots = [[] for _ in range(model.n_node)]
+        for e, (na, nb) in enumerate(en):
+            slots[na].append(2 * e)
+            slots[nb].append(2 * e + 1)
+        width = max([1] + [len(s) for s in slots])
+        sl = np.zeros((model.n_node, width), np.int32)
+        for i, s in enumerate(slots):
+            sl[i, : len(s)] = s
+        self.node_nslot = wp.array(np.array([len(s) for s in slots], np.int32), dtype=int, device=dev)
+        self.node_slot = wp.array(sl, dtype=int, device=dev)
         self.cpl_col = block_array((model.n_node, max(nz, 1), b), vec6d, dev)
         self.cpl_row = block_array((model.n_node, max(nz, 1), b), vec6d, dev)
         self.border = block_array((max(nz, 1), max(nz, 1), b), wp.float64, dev)
@@ -166,23 +180,25 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
     dev = model.device
     b = model.batch
     f = wp.float64
-    for arr in (ws.resid, ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border):
+    # diag, offd and the element slots are overwritten by the kernels; the couplings and border are sparse
+    for arr in (ws.resid, ws.cpl_col, ws.cpl_row, ws.border):
         zero(arr)
     g = wp.vec3d(*model.gravity)
     if model.n_elem:
         wp.launch(assembly.beam_elements, dim=(model.n_elem, b),
                   inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, model.elem_mass,
                           int(model.inertia == "consistent"), g, ws.active, pose, tan, f(res_scale), f(k_scale)],
-                  outputs=[ws.resid, ws.diag, ws.offd], device=dev)
+                  outputs=[ws.eres, ws.ediag, ws.offd], device=dev)
         if model.inertia == "consistent":
             from flexwarp.kernels import inertia
 
             wp.launch(inertia.beam_inertia_consistent, dim=(model.n_elem, b),
                       inputs=[model.elem_node, model.elem_length, model.elem_mass, ws.active, pose, v, vdot,
                               f(res_scale), f(m_scale), f(c_scale)],
-                      outputs=[ws.resid, ws.diag, ws.offd], device=dev)
+                      outputs=[ws.eres, ws.ediag, ws.offd], device=dev)
     wp.launch(assembly.nodes, dim=(model.n_node, b),
-              inputs=[model.node_mass, model.node_load, g, ws.active, pose, tan, v, vdot, state.load_factor,
+              inputs=[model.node_mass, model.node_load, ws.node_nslot, ws.node_slot, g, ws.active, ws.eres, ws.ediag,
+                      pose, tan, v, vdot, state.load_factor,
                       f(res_scale), f(k_scale), f(m_scale), f(c_scale)],
               outputs=[ws.resid, ws.diag], device=dev)
     if model.n_joint:

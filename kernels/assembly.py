@@ -107,8 +107,8 @@ def beam_elements(
     res_scale: wp.float64,
     k_scale: wp.float64,
     # Out:
-    resid_out: wp.array2d(dtype=wp.float64),
-    diag_out: wp.array2d(dtype=mat66d),
+    eres_out: wp.array2d(dtype=vec6d),
+    ediag_out: wp.array2d(dtype=mat66d),
     offd_out: wp.array2d(dtype=mat66d),
 ):
     e, b = wp.tid()  # dim = (n_elem, batch): neighbouring threads are instances
@@ -135,12 +135,13 @@ def beam_elements(
         fb = fb - gb
         k_aa = k_aa + kga
         k_bb = k_bb + kgb
-    add6(resid_out, b, ra, res_scale * fa)
-    add6(resid_out, b, rb, res_scale * fb)
-    wp.atomic_add(diag_out, na, b, k_scale * (k_aa * ta))
-    wp.atomic_add(diag_out, nb, b, k_scale * (k_bb * tb))
-    wp.atomic_add(offd_out, 2 * e, b, k_scale * (k_ab * tb))
-    wp.atomic_add(offd_out, 2 * e + 1, b, k_scale * (k_ba * ta))
+    # per-element slots, gathered by the node kernel (no atomics): [2e] node A, [2e + 1] node B
+    eres_out[2 * e, b] = res_scale * fa
+    eres_out[2 * e + 1, b] = res_scale * fb
+    ediag_out[2 * e, b] = k_scale * (k_aa * ta)
+    ediag_out[2 * e + 1, b] = k_scale * (k_bb * tb)
+    offd_out[2 * e, b] = k_scale * (k_ab * tb)
+    offd_out[2 * e + 1, b] = k_scale * (k_ba * ta)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -171,9 +172,13 @@ def nodes(
     # Model:
     node_mass: wp.array2d(dtype=mat66d),
     node_load: wp.array2d(dtype=vec6d),
+    node_nslot: wp.array(dtype=int),
+    node_slot: wp.array2d(dtype=int),
     gravity: wp.vec3d,
     # Solver in:
     active_in: wp.array(dtype=int),
+    eres_in: wp.array2d(dtype=vec6d),
+    ediag_in: wp.array2d(dtype=mat66d),
     pose_in: wp.array2d(dtype=wp.mat44d),
     tan_in: wp.array2d(dtype=mat66d),
     v_in: wp.array2d(dtype=wp.float64),
@@ -197,8 +202,15 @@ def nodes(
     f, c_t, k = node_dynamics(m6, rm, read6(v_in, b, r0), read6(vdot_in, b, r0), gravity)
     load = node_load[b % node_load.shape[0], i] * load_factor_in[b]
     fl, kl = dead_load(rm, lie.lin(load), lie.ang(load))
-    add6(resid_out, b, r0, res_scale * (f - fl))
-    wp.atomic_add(diag_out, i, b, m_scale * m6 + c_scale * c_t + k_scale * ((k + kl) * tan_in[b, i]))
+    res = res_scale * (f - fl)
+    dg = m_scale * m6 + c_scale * c_t + k_scale * ((k + kl) * tan_in[b, i])
+    for s in range(node_nslot[i]):  # gather the element contributions of this node
+        slot = node_slot[i, s]
+        res = res + eres_in[slot, b]
+        dg = dg + ediag_in[slot, b]
+    for c in range(6):
+        resid_out[b, r0 + c] = res[c]
+    diag_out[i, b] = dg
 
 
 # ---------------------------------------------------------------------------------------------

@@ -4,7 +4,7 @@ Only the velocity and acceleration tangents (C_T, M(d)) enter the iteration matr
 derivative of the inertia force is left out (a quasi-Newton step, Sec. 5.2)."""
 import warp as wp
 
-from flexwarp.kernels.assembly import add6, read6
+from flexwarp.kernels.assembly import read6
 from flexwarp.kernels.beam_inertia import consistent_inertia
 from flexwarp.kernels import lie
 from flexwarp.kernels.lie import mat66d, vec6d
@@ -26,10 +26,10 @@ def beam_inertia_consistent(
     res_scale: wp.float64,
     m_scale: wp.float64,
     c_scale: wp.float64,
-    # Out:
-    resid_out: wp.array2d(dtype=wp.float64),
-    diag_out: wp.array2d(dtype=mat66d),
-    offd_out: wp.array2d(dtype=mat66d),
+    # In/out (element slots):
+    eres_io: wp.array2d(dtype=vec6d),
+    ediag_io: wp.array2d(dtype=mat66d),
+    offd_io: wp.array2d(dtype=mat66d),
 ):
     e, b = wp.tid()
     if active_in[b] == 0:
@@ -48,9 +48,10 @@ def beam_inertia_consistent(
         read6(vdot_in, b, ra),
         read6(vdot_in, b, rb),
     )
-    add6(resid_out, b, ra, res_scale * fa)
-    add6(resid_out, b, rb, res_scale * fb)
-    wp.atomic_add(diag_out, na, b, m_scale * m_aa + c_scale * c_aa)
-    wp.atomic_add(diag_out, nb, b, m_scale * m_bb + c_scale * c_bb)
-    wp.atomic_add(offd_out, 2 * e, b, m_scale * m_ab + c_scale * c_ab)
-    wp.atomic_add(offd_out, 2 * e + 1, b, m_scale * m_ba + c_scale * c_ba)
+    # adds to the element slots written by assembly.beam_elements (same thread index, later launch)
+    eres_io[2 * e, b] = eres_io[2 * e, b] + res_scale * fa
+    eres_io[2 * e + 1, b] = eres_io[2 * e + 1, b] + res_scale * fb
+    ediag_io[2 * e, b] = ediag_io[2 * e, b] + m_scale * m_aa + c_scale * c_aa
+    ediag_io[2 * e + 1, b] = ediag_io[2 * e + 1, b] + m_scale * m_bb + c_scale * c_bb
+    offd_io[2 * e, b] = offd_io[2 * e, b] + m_scale * m_ab + c_scale * c_ab
+    offd_io[2 * e + 1, b] = offd_io[2 * e + 1, b] + m_scale * m_ba + c_scale * c_ba
