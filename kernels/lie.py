@@ -340,11 +340,16 @@ def se3_tan(x: vec6d):
 @wp.func
 def se3_tan_inv(x: vec6d):
     """T_SE3^{-1}(x) in closed form (Sec. 1.4)."""
-    u = lin(x)
     w = ang(x)
     p2 = wp.dot(w, w)
-    c = coef_c(p2)
-    a2 = coef_a2(p2)
+    return se3_tan_inv_c(x, coef_c(p2), coef_a2(p2))
+
+
+@wp.func
+def se3_tan_inv_c(x: vec6d, c: wp.float64, a2: wp.float64):
+    """T_SE3^{-1}(x) with its coefficients c, a2 given (they are even in phi: shared by x and -x)."""
+    u = lin(x)
+    w = ang(x)
     wt = skew(w)
     ut = skew(u)
     wt2 = wt * wt
@@ -365,14 +370,18 @@ def _g_helper(w: wp.vec3d, v: wp.vec3d, c: wp.float64, a2: wp.float64):
 @wp.func
 def se3_tan_inv_t_deriv(x: vec6d, f: vec6d):
     """D(x, f) = d/dx [T_SE3^{-1}(x)^T f] (Sec. 1.5)."""
+    w = ang(x)
+    p2 = wp.dot(w, w)
+    return se3_tan_inv_t_deriv_c(x, f, coef_c(p2), coef_a2(p2), coef_da2(p2))
+
+
+@wp.func
+def se3_tan_inv_t_deriv_c(x: vec6d, f: vec6d, c: wp.float64, a2: wp.float64, da2: wp.float64):
+    """D(x, f) with its coefficients given."""
     u = lin(x)
     w = ang(x)
     n = lin(f)
     m = ang(f)
-    p2 = wp.dot(w, w)
-    c = coef_c(p2)
-    a2 = coef_a2(p2)
-    da2 = coef_da2(p2)
     wt = skew(w)
     ut = skew(u)
     nt = skew(n)
