@@ -1508,10 +1508,16 @@ def _plot(argv):
     p.add_argument("--instance", type=int, default=0, help="instance drawn bold")
     p.add_argument("--fps", type=_pos_int, default=20)
     p.add_argument("--max-frames", type=_pos_int, default=120, help="frames of the GIF (subsampled)")
+    p.add_argument("--usd", help="USDA file of every node's motion (instance 0) for 3D viewers")
     a = p.parse_args(argv)
     data = _load_run(a.run)
     plot_run(data, a.out, a.instance)
     msg = f"wrote {a.out}"
+    if a.usd:
+        from flexwarp.usd import export_usda
+
+        export_usda(a.usd, data["t"], data["pose0"], data["draw_node_names"])
+        msg += f" and {a.usd}"
     if a.animate:
         n = animate_run(data, a.animate, fps=a.fps, max_frames=a.max_frames)
         msg += f" and {a.animate} ({n} frames)"

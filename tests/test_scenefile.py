@@ -555,3 +555,23 @@ def test_urdf_origins_axes_and_inertial_frames(tmp_path):
     assert b2.joints[1]["parent"] == beam.last
     with pytest.raises(InputError, match=r"flexible\.arm\.section\.d: expected a positive number \[m\], got -0.02"):
         load_urdf(p, flexible={"arm": {"section": {"type": "circle", "d": -0.02}, "material": "steel", "elements": 2}})
+
+
+def test_usd_export_round_trips_the_node_motion(tmp_path):
+    from flexwarp.cli import main as cli_main
+    from flexwarp.usd import read_usda_transforms
+
+    run, png, usd = tmp_path / "r.npz", tmp_path / "r.png", tmp_path / "r.usda"
+    scene = Path(__file__).resolve().parents[1] / "examples" / "scenes" / "four_bar.toml"
+    assert cli_main(["run", str(scene), "--out", str(run), "--t-end", "0.1", "--quiet"]) == 0
+    assert cli_main(["plot", str(run), "--out", str(png), "--usd", str(usd)]) == 0
+    d = np.load(run)
+    text = usd.read_text()
+    assert text.startswith("#usda 1.0") and text.count("def Xform") == d["pose0"].shape[1] + 1
+    first = str(d["draw_node_names"][0])
+    import re
+
+    ident = re.sub(r"[^A-Za-z0-9_]", "_", first)
+    samples = read_usda_transforms(usd, ident)
+    assert len(samples) == d["t"].shape[0]
+    np.testing.assert_allclose(samples[len(samples) - 1], d["pose0"][-1, 0], atol=1e-8)
