@@ -238,7 +238,7 @@ def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
             ws.gmat = block_array((model.n_node, max(ws.nz, 1), model.batch), vec6d, dev)
     if method == "dense" or ws.plan is None:
         mat = dense_matrix(model, ws)
-        wp.launch(blocks.dense_solve, dim=model.batch, inputs=[ws.active, ws.resid, mat],
+        wp.launch(blocks.dense_solve, dim=model.batch, inputs=[ws.active, ws.resid, mat.transpose((1, 2, 0))],
                   outputs=[ws.sol, ws.status], device=model.device)
         return
     p = ws.plan

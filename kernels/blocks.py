@@ -72,45 +72,9 @@ def scatter_dense(
 
 
 @wp.func
-def lu_solve_inplace(a: wp.array3d(dtype=wp.float64), x: wp.array2d(dtype=wp.float64), b: int, n: int, x0: int):
-    """Solves a[b] y = x[b, x0:x0+n] in place (LU with partial pivoting, destroys a[b]). Returns 0 if singular."""
-    for k in range(n):
-        p = int(k)
-        best = wp.abs(a[b, k, k])
-        for i in range(k + 1, n):
-            v = wp.abs(a[b, i, k])
-            if v > best:
-                best = v
-                p = i
-        if not (best > wp.float64(0.0)) or not wp.isfinite(best):
-            return 0
-        if p != k:
-            for j in range(n):
-                tmp = a[b, k, j]
-                a[b, k, j] = a[b, p, j]
-                a[b, p, j] = tmp
-            tmp = x[b, x0 + k]
-            x[b, x0 + k] = x[b, x0 + p]
-            x[b, x0 + p] = tmp
-        piv = a[b, k, k]
-        for i in range(k + 1, n):
-            f = a[b, i, k] / piv
-            if f != wp.float64(0.0):
-                for j in range(k + 1, n):
-                    a[b, i, j] = a[b, i, j] - f * a[b, k, j]
-                x[b, x0 + i] = x[b, x0 + i] - f * x[b, x0 + k]
-    for ii in range(n):
-        i = n - 1 - ii
-        s = x[b, x0 + i]
-        for j in range(i + 1, n):
-            s = s - a[b, i, j] * x[b, x0 + j]
-        x[b, x0 + i] = s / a[b, i, i]
-    return 1
-
-
-@wp.func
-def lu_solve_border(a: wp.array3d(dtype=wp.float64), x: wp.array2d(dtype=wp.float64), b: int, n: int, x0: int):
-    """As lu_solve_inplace for the batch-last border a[i, j, b] (coalesced across instances on a GPU)."""
+def lu_solve(a: wp.array3d(dtype=wp.float64), x: wp.array2d(dtype=wp.float64), b: int, n: int, x0: int):
+    """Solves a[:, :, b] y = x[b, x0:x0+n] in place by LU with partial pivoting (destroys a[:, :, b]); a is indexed
+    batch-last. Returns 0 if singular."""
     for k in range(n):
         p = int(k)
         best = wp.abs(a[k, k, b])
@@ -154,14 +118,14 @@ def dense_solve(
     sol_out: wp.array2d(dtype=wp.float64),
     status_out: wp.array(dtype=int),
 ):
-    """Reference path: mat x = -resid by dense LU per instance."""
+    """Reference path: mat x = -resid by dense LU per instance (mat_io indexed batch-last, [i, j, b])."""
     b = wp.tid()
     if active_in[b] == 0:
         return
-    n = mat_io.shape[1]
+    n = mat_io.shape[0]
     for i in range(n):
         sol_out[b, i] = -resid_in[b, i]
-    if lu_solve_inplace(mat_io, sol_out, b, n, 0) == 0:
+    if lu_solve(mat_io, sol_out, b, n, 0) == 0:
         status_out[b] = STATUS_SINGULAR
 
 
@@ -275,7 +239,7 @@ def structured_solve(
                 z2 = elim_cols[i, zi2]
                 border_io[z1, z2, b] = border_io[z1, z2, b] - wp.dot(crow, gmat[i, z2, b])
     if nz > 0:
-        if lu_solve_border(border_io, sol_out, b, nz, c0) == 0:
+        if lu_solve(border_io, sol_out, b, nz, c0) == 0:
             status_out[b] = STATUS_SINGULAR
             return
     for kk in range(n_node):

@@ -1,5 +1,5 @@
-"""Lie-group generalized-alpha step kernels (Bruls, Cardona, Arnold 2012; formulation Sec. 5.2) and the
-dense per-instance LU solve (reference path for any topology)."""
+"""Lie-group generalized-alpha step kernels (Bruls, Cardona, Arnold 2012; formulation Sec. 5.2): predictor,
+configuration update, Newton update, convergence test, commit, and the static update."""
 import warp as wp
 
 from flexwarp.kernels import lie
@@ -70,74 +70,6 @@ def configure(
     else:
         k = i - n_node
         q_out[b, k] = q_n_in[b, k] + h * dq_in[b, 6 * n_node + k]
-
-
-@wp.kernel
-def clear(
-    active_in: wp.array(dtype=int),
-    resid_out: wp.array2d(dtype=wp.float64),
-    mat_out: wp.array3d(dtype=wp.float64),
-):
-    b, i = wp.tid()
-    if active_in[b] == 0:
-        return
-    resid_out[b, i] = lie.ZERO
-    for j in range(mat_out.shape[2]):
-        mat_out[b, i, j] = lie.ZERO
-
-
-@wp.kernel
-def dense_lu_solve(
-    # In:
-    active_in: wp.array(dtype=int),
-    mat_in: wp.array3d(dtype=wp.float64),
-    resid_in: wp.array2d(dtype=wp.float64),
-    # Out:
-    sol_out: wp.array2d(dtype=wp.float64),
-    perm_out: wp.array2d(dtype=int),
-    status_out: wp.array(dtype=int),
-):
-    """Solves mat x = -resid per instance by LU with partial pivoting (in place on mat)."""
-    b = wp.tid()
-    if active_in[b] == 0:
-        return
-    n = mat_in.shape[1]
-    a = mat_in
-    for i in range(n):
-        sol_out[b, i] = -resid_in[b, i]
-    for k in range(n):
-        p = int(k)
-        best = wp.abs(a[b, k, k])
-        for i in range(k + 1, n):
-            v = wp.abs(a[b, i, k])
-            if v > best:
-                best = v
-                p = i
-        if not (best > lie.ZERO) or not wp.isfinite(best):
-            status_out[b] = STATUS_SINGULAR
-            return
-        if p != k:
-            for j in range(n):
-                tmp = a[b, k, j]
-                a[b, k, j] = a[b, p, j]
-                a[b, p, j] = tmp
-            tmp = sol_out[b, k]
-            sol_out[b, k] = sol_out[b, p]
-            sol_out[b, p] = tmp
-        piv = a[b, k, k]
-        for i in range(k + 1, n):
-            f = a[b, i, k] / piv
-            if f != lie.ZERO:
-                a[b, i, k] = f
-                for j in range(k + 1, n):
-                    a[b, i, j] = a[b, i, j] - f * a[b, k, j]
-                sol_out[b, i] = sol_out[b, i] - f * sol_out[b, k]
-    for ii in range(n):
-        i = n - 1 - ii
-        s = sol_out[b, i]
-        for j in range(i + 1, n):
-            s = s - a[b, i, j] * sol_out[b, j]
-        sol_out[b, i] = s / a[b, i, i]
 
 
 @wp.kernel

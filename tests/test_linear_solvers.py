@@ -76,7 +76,6 @@ def solve_both(model, ws):
     cc, cr, bd = ws.cpl_col.numpy().copy(), ws.cpl_row.numpy().copy(), ws.border.numpy().copy()
     linear_solve(model, ws, "dense")
     dense = ws.sol.numpy().copy()
-    mat = ws.mat.numpy().copy()
     for arr, val in ((ws.diag, diag), (ws.offd, offd), (ws.cpl_col, cc), (ws.cpl_row, cr), (ws.border, bd)):
         arr.assign(val)
     linear_solve(model, ws, "structured")
