@@ -60,8 +60,8 @@ def main(argv=None):
 
         def beam():
             wp.launch(assembly.beam_elements, dim=(model.n_elem, batch),
-                      inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, model.elem_mass,
-                              0, wp.vec3d(*model.gravity), ws.active, ws.pose, ws.tan, f(s), f(s)],
+                      inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, ws.active,
+                              ws.pose, ws.tan, f(s), f(s)],
                       outputs=[ws.eres, ws.ediag, ws.offd], device=a.device)
 
         def asm():

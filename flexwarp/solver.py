@@ -186,15 +186,15 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
     g = wp.vec3d(*model.gravity)
     if model.n_elem:
         wp.launch(assembly.beam_elements, dim=(model.n_elem, b),
-                  inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, model.elem_mass,
-                          int(model.inertia == "consistent"), g, ws.active, pose, tan, f(res_scale), f(k_scale)],
+                  inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, ws.active, pose, tan,
+                          f(res_scale), f(k_scale)],
                   outputs=[ws.eres, ws.ediag, ws.offd], device=dev)
         if model.inertia == "consistent":
             from flexwarp.kernels import inertia
 
             wp.launch(inertia.beam_inertia_consistent, dim=(model.n_elem, b),
-                      inputs=[model.elem_node, model.elem_length, model.elem_mass, ws.active, pose, v, vdot,
-                              f(res_scale), f(m_scale), f(c_scale)],
+                      inputs=[model.elem_node, model.elem_length, model.elem_mass, g, ws.active, pose, tan, v, vdot,
+                              f(res_scale), f(k_scale), f(m_scale), f(c_scale)],
                       outputs=[ws.eres, ws.ediag, ws.offd], device=dev)
     wp.launch(assembly.nodes, dim=(model.n_node, b),
               inputs=[model.node_mass, model.node_load, ws.node_nslot, ws.node_slot, g, ws.active, ws.eres, ws.ediag,

@@ -22,9 +22,6 @@ from flexwarp.kernels.lie import mat63d, mat66d, vec6d
 
 wp.set_module_options({"enable_backward": False})
 
-INERTIA_LUMPED = wp.constant(0)
-INERTIA_CONSISTENT = wp.constant(1)
-
 DRIVE_PASSIVE = wp.constant(0)
 DRIVE_REST_TO_REST = wp.constant(1)
 DRIVE_CONSTANT_VELOCITY = wp.constant(2)
@@ -101,9 +98,6 @@ def beam_elements(
     elem_length: wp.array2d(dtype=wp.float64),
     elem_d0: wp.array2d(dtype=vec6d),
     elem_stiffness: wp.array2d(dtype=mat66d),
-    elem_mass: wp.array2d(dtype=mat66d),
-    inertia_mode: int,
-    gravity: wp.vec3d,
     # Solver in:
     active_in: wp.array(dtype=int),
     pose_in: wp.array2d(dtype=wp.mat44d),
@@ -130,15 +124,6 @@ def beam_elements(
     tb = tan_in[b, nb]
     ra = 6 * na
     rb = 6 * nb
-    if inertia_mode == INERTIA_CONSISTENT:
-        # distributed gravity, lumped at the element ends (Sec. 2.5); lumped mode has it in node_mass
-        q = (lie.HALF * length * elem_mass[b % elem_mass.shape[0], e][0, 0]) * gravity
-        ga, kga = dead_load(lie.rot(ha), q, wp.vec3d())
-        gb, kgb = dead_load(lie.rot(hb), q, wp.vec3d())
-        fa = fa - ga
-        fb = fb - gb
-        k_aa = k_aa + kga
-        k_bb = k_bb + kgb
     # per-element slots, gathered by the node kernel (no atomics): [2e] node A, [2e + 1] node B
     eres_out[2 * e, b] = res_scale * fa
     eres_out[2 * e + 1, b] = res_scale * fb
