@@ -39,7 +39,24 @@ from flexwarp.errors import InputError
 QUANTITIES = {"tip": "m", "tip_z": "m", "elbow": "rad"}
 MODELS = ("RR", "RF", "FR", "FF")
 INERTIAS = ("lumped", "consistent")
-CACHE_VERSION = 1
+def _physics_fingerprint() -> str:
+    """Hash of the kernel and solver sources: a cache made by other physics code is discarded, not reused."""
+    import hashlib
+
+    import flexwarp.kernels as kern
+
+    h = hashlib.sha1()
+    kdir = os.path.dirname(kern.__file__)
+    here = os.path.dirname(os.path.abspath(__file__))
+    files = sorted(os.path.join(kdir, f) for f in os.listdir(kdir) if f.endswith(".py"))
+    files += [os.path.join(here, f) for f in ("solver.py", "builder.py", "scenes.py", "sections.py")]
+    for path in files:
+        with open(path, "rb") as fh:
+            h.update(fh.read())
+    return h.hexdigest()[:12]
+
+
+CACHE_VERSION = f"2-{_physics_fingerprint()}"
 
 
 @dataclass(frozen=True)
