@@ -35,6 +35,7 @@ if _ROOT not in sys.path:  # use the checkout this script lives in, whatever is 
 import flexwarp  # noqa: F401  (sets the Warp log level)
 from flexwarp import se3np
 from flexwarp.builder import SceneBuilder
+from flexwarp.references import four_bar_builder
 from flexwarp.scenes import tip_positions, two_link
 from flexwarp.solver import STATUS_NAMES, GeneralizedAlpha, SolverOptions, Workspace, assemble, dense_matrix
 
@@ -436,38 +437,6 @@ def slope(xs, ys):
 # ---------------------------------------------------------------------------------------------
 # 5. rho_inf = 1 with constraints
 # ---------------------------------------------------------------------------------------------
-
-
-def four_bar_builder(rate=2.0):
-    """Crank-rocker four-bar with a flexible coupler (same as tests/test_dynamics.py)."""
-    from flexwarp.builder import Drive
-    from flexwarp.sections import Material, Section
-
-    steel = Material(207e9, 0.3, 7800.0)
-    sq = Section.rectangle(0.016, 0.016)
-    a, d = np.zeros(3), np.array([0.30, 0, 0])
-    bpt = np.array([0, 0.10, 0])
-    l, r1, r2 = np.linalg.norm(d - bpt), 0.30, 0.25
-    x = (r1**2 - r2**2 + l**2) / (2 * l)
-    e = (d - bpt) / l
-    cpt = bpt + x * e + math.sqrt(r1**2 - x**2) * np.array([-e[1], e[0], 0])
-    b = SceneBuilder(gravity=(0, -9.81, 0))
-
-    def rigid_bar(p, q):
-        length = np.linalg.norm(q - p)
-        m = steel.rho * sq.A * length
-        ang = math.atan2(q[1] - p[1], q[0] - p[0])
-        return b.add_body(m, [m * 2 * sq.I2 / sq.A, m * length**2 / 12, m * length**2 / 12], position=(p + q) / 2,
-                          rotation=se3np.rot_z(ang))
-
-    crank = rigid_bar(a, bpt)
-    coupler = b.add_beam(bpt, cpt, 4, sq, steel)
-    rocker = rigid_bar(d, cpt)
-    b.add_joint("revolute", None, crank, position=a, drive=Drive.constant_velocity(rate, q0=0.0))
-    b.add_joint("revolute", crank, coupler.first, position=bpt)
-    b.add_joint("revolute", coupler.last, rocker, position=cpt)
-    b.add_joint("revolute", None, rocker, position=d)
-    return b
 
 
 def oscillation_run(builder, h=1e-2, t_end=20.0, rho_inf=1.0):

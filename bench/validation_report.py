@@ -24,6 +24,7 @@ if _ROOT not in sys.path:  # use the checkout this script lives in, whatever is 
 import flexwarp  # noqa: F401  (sets the Warp log level)
 from flexwarp import se3np
 from flexwarp.builder import Drive, SceneBuilder
+from flexwarp.references import bend45_poses, rr_reference
 from flexwarp.scenes import TwoLinkSpec, tip_positions, two_link
 from flexwarp.sections import Section
 from flexwarp.solver import GeneralizedAlpha, SolverOptions, solve_static
@@ -78,14 +79,6 @@ BEND45_PUBLISHED = {
     "EXUDYN, 32 el, J = 0.141": {600: (46.90, 15.56, 53.60)},
 }
 BEND45_LOADS = (300, 450, 600)
-
-
-def bend45_poses(n, radius=100.0):
-    out = []
-    for k in range(n + 1):
-        phi = math.pi / 4 * k / n
-        out.append(se3np.make(se3np.rot_z(phi), [radius * math.sin(phi), radius * (1 - math.cos(phi)), 0.0]))
-    return out
 
 
 def bend45(elements=8, torsion="st-venant", loads=BEND45_LOADS, load_steps=10):
@@ -231,28 +224,6 @@ def right_angle(h=0.1, rho_inf=0.9, t_end=30.0, elements=5):
 # ---------------------------------------------------------------------------------------------
 # 5. Rigid two-link arm against its minimal-coordinate ODE, formulation Sec. 6.6
 # ---------------------------------------------------------------------------------------------
-
-
-def rr_reference(t_eval, spec=TwoLinkSpec()):
-    """Planar minimal-coordinate ODE of the rigid RR arm with q1 = t - sin t (DOP853, rtol 1e-12)."""
-    from scipy.integrate import solve_ivp
-
-    sec = Section.tube(spec.d_outer, spec.d_inner)
-    m2 = spec.material.rho * sec.A * spec.length2
-    l1, l2 = spec.length1, spec.length2
-    rsq = 2 * (sec.I2 + sec.I3) / sec.A
-    i2 = m2 * (3 * rsq + l2**2) / 12
-
-    def rhs(t, y):
-        th2, w2 = y
-        th1d, th1dd = 1 - math.cos(t), math.sin(t)
-        m21 = i2 + m2 * (l2**2 / 4 + l1 * l2 / 2 * math.cos(th2))
-        m22 = i2 + m2 * l2**2 / 4
-        return [w2, -(m21 * th1dd + m2 * l1 * l2 / 2 * math.sin(th2) * th1d**2) / m22]
-
-    t_eval = np.asarray(t_eval, dtype=float)
-    sol = solve_ivp(rhs, (0, t_eval[-1]), [0.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-12, t_eval=t_eval)
-    return sol.y[0]
 
 
 RR_FORMULATION = {math.pi / 2: -1.28919125, math.pi: -1.16347077, 3 * math.pi / 2: 3.69102828, 2 * math.pi: 8.21634613}

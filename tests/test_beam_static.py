@@ -9,6 +9,7 @@ from flexwarp import se3np
 from flexwarp.builder import SceneBuilder
 from flexwarp.sections import Material, Section
 from flexwarp.solver import solve_static
+from flexwarp.references import bend45_poses
 from harness import Evaluator
 
 
@@ -67,14 +68,6 @@ def test_rollup_into_full_circle_is_exact(elements):
     rad = length / (2 * math.pi)
     dist = np.linalg.norm(pose[:, :3, 3] - np.array([0, rad, 0]), axis=1)
     np.testing.assert_allclose(dist, rad, atol=1e-10 * length)
-
-
-def bend45_poses(n, radius=100.0):
-    out = []
-    for k in range(n + 1):
-        phi = math.pi / 4 * k / n
-        out.append(se3np.make(se3np.rot_z(phi), [radius * math.sin(phi), radius * (1 - math.cos(phi)), 0.0]))
-    return out
 
 
 # formulation Sec. 6.2: our SE(3) element with J = 0.141 (matches EXUDYN to the printed digits)

@@ -3,34 +3,13 @@ frequency, a closed four-bar over a long run, heterogeneous batches and divergen
 import math
 
 import numpy as np
-import pytest
-from scipy.integrate import solve_ivp
 
-from flexwarp import se3np
-from flexwarp.builder import Drive, SceneBuilder, finalize_batch
+from flexwarp.builder import SceneBuilder, finalize_batch
 from flexwarp.scenes import TwoLinkSpec, tip_positions, two_link
-from flexwarp.sections import ALUMINIUM_6061, Material, Section
+from flexwarp.sections import Section
 from flexwarp.solver import GeneralizedAlpha, SolverOptions
+from flexwarp.references import four_bar_builder, rr_reference
 from harness import Evaluator
-
-
-def rr_reference(t_eval, spec=TwoLinkSpec()):
-    """Planar minimal-coordinate ODE of the rigid RR arm with q1 = t - sin t (formulation Sec. 6.6)."""
-    sec = Section.tube(spec.d_outer, spec.d_inner)
-    m2 = spec.material.rho * sec.A * spec.length2
-    l1, l2 = spec.length1, spec.length2
-    rsq = 2 * (sec.I2 + sec.I3) / sec.A  # r_e^2 + r_i^2
-    i2 = m2 * (3 * rsq + l2**2) / 12
-
-    def rhs(t, y):
-        th2, w2 = y
-        th1d, th1dd = 1 - math.cos(t), math.sin(t)
-        m21 = i2 + m2 * (l2**2 / 4 + l1 * l2 / 2 * math.cos(th2))
-        m22 = i2 + m2 * l2**2 / 4
-        return [w2, -(m21 * th1dd + m2 * l1 * l2 / 2 * math.sin(th2) * th1d**2) / m22]
-
-    sol = solve_ivp(rhs, (0, t_eval[-1]), [0.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-12, t_eval=t_eval)
-    return sol.y[0]
 
 
 def test_reference_ode_reproduces_formulation_values():
@@ -82,37 +61,6 @@ def test_cantilever_first_bending_frequency_within_one_percent():
         ei = spec.material.E * sec.I2
         f_eb = 1.875104069**2 / (2 * math.pi) * math.sqrt(ei / (spec.material.rho * sec.A * 1.5**4))
         assert abs(f1 / f_eb - 1) < tol, (inertia, f1, f_eb)
-
-
-def four_bar_builder(rate=2.0):
-    """Crank-rocker four-bar (Grashof: ground 0.30, crank 0.10, coupler 0.30, rocker 0.25 m): rigid steel crank
-    and rocker, flexible coupler of 4 elements; the crank is driven at a constant rate through full turns."""
-    steel = Material(207e9, 0.3, 7800.0)
-    sq = Section.rectangle(0.016, 0.016)
-    a, d = np.zeros(3), np.array([0.30, 0, 0])
-    bpt = np.array([0, 0.10, 0])
-    # C from |C - B| = 0.30, |C - D| = 0.25 (upper branch)
-    l, r1, r2 = np.linalg.norm(d - bpt), 0.30, 0.25
-    x = (r1**2 - r2**2 + l**2) / (2 * l)
-    e = (d - bpt) / l
-    cpt = bpt + x * e + math.sqrt(r1**2 - x**2) * np.array([-e[1], e[0], 0])
-    b = SceneBuilder(gravity=(0, -9.81, 0))
-
-    def rigid_bar(p, q):
-        length = np.linalg.norm(q - p)
-        m = steel.rho * sq.A * length
-        ang = math.atan2(q[1] - p[1], q[0] - p[0])
-        return b.add_body(m, [m * 2 * sq.I2 / sq.A, m * length**2 / 12, m * length**2 / 12], position=(p + q) / 2,
-                          rotation=se3np.rot_z(ang))
-
-    crank = rigid_bar(a, bpt)
-    coupler = b.add_beam(bpt, cpt, 4, sq, steel)
-    rocker = rigid_bar(d, cpt)
-    b.add_joint("revolute", None, crank, position=a, drive=Drive.constant_velocity(rate, q0=0.0))
-    b.add_joint("revolute", crank, coupler.first, position=bpt)
-    b.add_joint("revolute", coupler.last, rocker, position=cpt)
-    b.add_joint("revolute", None, rocker, position=d)
-    return b
 
 
 def test_closed_four_bar_keeps_constraints_over_long_run():
