@@ -67,7 +67,8 @@ def train(env: TwoLinkEnv, iters: int, episode_steps: int, hold: int, lr: float,
     """REINFORCE with a decision every `hold` env steps (the PD-filtered arm hardly feels a single step's
     exploration noise, so actions are held); returns-to-go of the decisions, normalised across the batch."""
     torch.manual_seed(seed)
-    pol = Policy(env.obs_dim + 3, env.num_act, env.action_limit)
+    dev = env.action_limit.device
+    pol = Policy(env.obs_dim + 3, env.num_act, env.action_limit).to(dev)
     opt = torch.optim.Adam(pol.parameters(), lr=lr)
     obs, _ = env.reset(seed=seed)
     history = []
@@ -80,7 +81,7 @@ def train(env: TwoLinkEnv, iters: int, episode_steps: int, hold: int, lr: float,
                 d = pol.dist(features(obs, env))
                 action = d.sample()
                 logps.append(d.log_prob(action).sum(dim=1))
-                rewards.append(torch.zeros(env.num_envs))
+                rewards.append(torch.zeros(env.num_envs, device=dev))
             obs, rew, term, trunc, info = env.step(action)
             rewards[-1] += rew
             steps += env.num_envs
