@@ -54,34 +54,6 @@ def add6(x: wp.array2d(dtype=wp.float64), b: int, i0: int, v: vec6d):
 
 
 @wp.func
-def beam_stiffness(ha: wp.mat44d, hb: wp.mat44d, d0: vec6d, length: wp.float64, kcs: mat66d):
-    """Internal force f_int = P^T K eps and K_T = (1/L) P^T K P + [D(-d, f); D(d, f)] P (Sec. 2.3)."""
-    d = lie.se3_log(lie.se3_inv(ha) * hb)
-    eps = (d - d0) / length
-    f = kcs * eps
-    p2 = d[3] * d[3] + d[4] * d[4] + d[5] * d[5]
-    c = lie.coef_c(p2)  # coefficients are even in phi: evaluated once for d and -d
-    a2 = lie.coef_a2(p2)
-    da2 = lie.coef_da2(p2)
-    tinv = lie.se3_tan_inv_c(d, c, a2)
-    tinv_m = tinv - lie.hat(d)  # T^{-1}(-d)
-    pa = -tinv_m
-    pb = tinv
-    fa = wp.transpose(pa) * f
-    fb = wp.transpose(pb) * f
-    da = lie.se3_tan_inv_t_deriv_c(-d, f, c, a2, da2)
-    db = lie.se3_tan_inv_t_deriv_c(d, f, c, a2, da2)
-    inv_l = lie.ONE / length
-    kpa = kcs * pa
-    kpb = kcs * pb
-    k_aa = inv_l * (wp.transpose(pa) * kpa) + da * pa
-    k_ab = inv_l * (wp.transpose(pa) * kpb) + da * pb
-    k_ba = inv_l * (wp.transpose(pb) * kpa) + db * pa
-    k_bb = inv_l * (wp.transpose(pb) * kpb) + db * pb
-    return d, fa, fb, k_aa, k_ab, k_ba, k_bb
-
-
-@wp.func
 def dead_load(r: wp.mat33d, fw: wp.vec3d, mw: wp.vec3d):
     """Body-frame wrench of a spatial dead force/moment and its right-perturbation stiffness (residual sign)."""
     rt = wp.transpose(r)
@@ -119,18 +91,30 @@ def beam_elements(
     kcs = elem_stiffness[b % elem_stiffness.shape[0], e]
     ha = pose_in[b, na]
     hb = pose_in[b, nb]
-    d, fa, fb, k_aa, k_ab, k_ba, k_bb = beam_stiffness(ha, hb, d0, length, kcs)
+    # Sec. 2.3, evaluated block by block and written at once to keep few 6x6 temporaries live (registers on a GPU)
+    d = lie.se3_log(lie.se3_inv(ha) * hb)
+    f = kcs * ((d - d0) / length)
+    p2 = d[3] * d[3] + d[4] * d[4] + d[5] * d[5]
+    c = lie.coef_c(p2)  # even in phi: shared by d and -d
+    a2 = lie.coef_a2(p2)
+    da2 = lie.coef_da2(p2)
+    pb = lie.se3_tan_inv_c(d, c, a2)  # P = [-T^{-1}(-d), T^{-1}(d)], T^{-1}(-d) = T^{-1}(d) - hat(d)
+    pa = lie.hat(d) - pb
+    inv_l = lie.ONE / length
+    eres_out[2 * e, b] = res_scale * (wp.transpose(pa) * f)
+    eres_out[2 * e + 1, b] = res_scale * (wp.transpose(pb) * f)
     ta = tan_in[b, na]
     tb = tan_in[b, nb]
-    ra = 6 * na
-    rb = 6 * nb
-    # per-element slots, gathered by the node kernel (no atomics): [2e] node A, [2e + 1] node B
-    eres_out[2 * e, b] = res_scale * fa
-    eres_out[2 * e + 1, b] = res_scale * fb
-    ediag_out[2 * e, b] = k_scale * (k_aa * ta)
-    ediag_out[2 * e + 1, b] = k_scale * (k_bb * tb)
-    offd_out[2 * e, b] = k_scale * (k_ab * tb)
-    offd_out[2 * e + 1, b] = k_scale * (k_ba * ta)
+    pat = inv_l * wp.transpose(pa)
+    kpa = kcs * pa
+    kpb = kcs * pb
+    dm = lie.se3_tan_inv_t_deriv_c(-d, f, c, a2, da2)
+    ediag_out[2 * e, b] = k_scale * ((pat * kpa + dm * pa) * ta)
+    offd_out[2 * e, b] = k_scale * ((pat * kpb + dm * pb) * tb)
+    pbt = inv_l * wp.transpose(pb)
+    dp = lie.se3_tan_inv_t_deriv_c(d, f, c, a2, da2)
+    offd_out[2 * e + 1, b] = k_scale * ((pbt * kpa + dp * pa) * ta)
+    ediag_out[2 * e + 1, b] = k_scale * ((pbt * kpb + dp * pb) * tb)
 
 
 # ---------------------------------------------------------------------------------------------
