@@ -217,7 +217,7 @@ def dense_matrix(model: Model, ws: Workspace):
         ws.mat = wp.zeros((model.batch, model.n, model.n), dtype=wp.float64, device=model.device)
     wp.launch(blocks.scatter_dense, dim=(model.batch, model.n),
               inputs=[ws.active, model.elem_node, model.n_node, model.n_elem, ws.diag, ws.offd, ws.cpl_col,
-                      ws.cpl_row, ws.border], outputs=[ws.mat], device=model.device)
+                      ws.cpl_row, ws.border, ws.nz], outputs=[ws.mat], device=model.device)
     return ws.mat
 
 
@@ -243,7 +243,8 @@ def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
         return
     p = ws.plan
     wp.launch(blocks.structured_solve, dim=model.batch,
-              inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], model.n_node, ws.active, ws.resid,
+              inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], model.n_node, ws.nz, ws.active,
+                      ws.resid,
                       ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border, ws.lmat, ws.gvec, ws.gmat],
               outputs=[ws.sol, ws.status], device=model.device)
 

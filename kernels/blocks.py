@@ -30,17 +30,18 @@ def scatter_dense(
     cpl_col_in: wp.array3d(dtype=vec6d),
     cpl_row_in: wp.array3d(dtype=vec6d),
     border_in: wp.array3d(dtype=wp.float64),
+    nz: int,
     # Out:
     mat_out: wp.array3d(dtype=wp.float64),
 ):
-    """dim = (batch, n): writes row block i of the dense matrix (reference path and tests)."""
+    """dim = (batch, n): writes row block i of the dense matrix (reference path and tests); nz = n - 6 nn (the
+    border arrays are padded to at least 1)."""
     b, i = wp.tid()
     if active_in[b] == 0:
         return
     n = mat_out.shape[1]
     for j in range(n):
         mat_out[b, i, j] = wp.float64(0.0)
-    nz = border_in.shape[0]
     c0 = 6 * n_node
     if i < c0:
         node = i / 6
@@ -177,6 +178,7 @@ def structured_solve(
     elim_ncols: wp.array(dtype=int),
     elim_cols: wp.array2d(dtype=int),
     n_node: int,
+    nz: int,
     # In:
     active_in: wp.array(dtype=int),
     resid_in: wp.array2d(dtype=wp.float64),
@@ -197,7 +199,6 @@ def structured_solve(
     b = wp.tid()
     if active_in[b] == 0:
         return
-    nz = border_io.shape[0]
     c0 = 6 * n_node
     for z in range(nz):
         sol_out[b, c0 + z] = -resid_in[b, c0 + z]

@@ -135,3 +135,27 @@ def test_diverging_instance_is_flagged_and_contained():
     alone, _ = run_two_link_opts(good, 20)
     ref = tip_positions(alone, hd)[0]
     np.testing.assert_allclose(tip_positions(state, hd)[[0, 2]], [ref, ref], atol=1e-12)
+
+
+def test_free_body_without_joints_falls_and_keeps_its_angular_momentum():
+    """A scene with no joint at all (empty border): free fall under gravity while spinning (the SE(3) update couples
+    translation and rotation, so the fall is exact only as h -> 0: order 2) and torque-free rotation (the spatial
+    angular momentum R J w is conserved)."""
+    j = np.diag([0.1, 0.2, 0.3])
+    errs, moments = [], []
+    for h in (1e-3, 5e-4):
+        b = SceneBuilder(gravity=(0, 0, -9.81))
+        body = b.add_body(2.0, np.diag(j), position=(0, 0, 1.0))
+        b.set_velocity(body, [0.0, 0.0, 0.0, 1.0, 5.0, 0.2])
+        model, state = b.finalize()
+        sim = GeneralizedAlpha(model, SolverOptions(dt=h, rho_inf=0.9))
+        sim.initialize(state)
+        momentum = lambda: state.pose.numpy()[0, 0, :3, :3] @ j @ state.v.numpy()[0, 3:6]  # noqa: E731
+        h0 = momentum()
+        for _ in range(int(round(0.5 / h))):
+            sim.step(state)
+        assert state.status.numpy()[0] == 0
+        errs.append(np.linalg.norm(state.positions[0, 0] - [0, 0, 1.0 - 0.5 * 9.81 * 0.5**2]))
+        moments.append(np.linalg.norm(momentum() - h0) / np.linalg.norm(h0))
+    assert errs[0] < 1e-4 and 3.5 < errs[0] / errs[1] < 4.5, errs
+    assert max(moments) < 1e-3, moments
