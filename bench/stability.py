@@ -350,9 +350,9 @@ def lie_group_free_body(h, t_end, w0, rho_inf=0.9, inertia=TOP_INERTIA):
     return dict(t=ts, error=err, status=int(state.status.numpy()[0]))
 
 
-def heavy_top_spherical(h=1e-3, t_end=0.2, w0=(0.0, 150.0, -4.61538), rho_inf=0.9):
+def heavy_top_spherical(h=1e-3, t_end=0.2, w0=(0.0, 150.0, -4.61538), rho_inf=0.9, return_state=False):
     """Heavy top of Bruls et al. 2012 with flexwarp's spherical joint (its 3 coordinates are exponential
-    coordinates of the relative rotation, integrated as vector unknowns). Reports when |q_J| nears 2 pi."""
+    coordinates of the relative rotation, re-charted past pi by the solver). Reports the largest |q_J|."""
     w0 = np.asarray(w0, float)
     b = SceneBuilder(gravity=(0, 0, -9.81))
     n = b.add_body(TOP_MASS, TOP_INERTIA, position=(0, 1.0, 0))
@@ -371,8 +371,11 @@ def heavy_top_spherical(h=1e-3, t_end=0.2, w0=(0.0, 150.0, -4.61538), rho_inf=0.
             break
         qn.append(float(np.linalg.norm(state.q.numpy()[0])))
     st = int(state.status.numpy()[0])
-    return dict(status=st, t_fail=float(state.fail_time.numpy()[0]) if st else None, max_q_norm=max(qn),
-                status_name=STATUS_NAMES.get(st, str(st)))
+    out = dict(status=st, t_fail=float(state.fail_time.numpy()[0]) if st else None, max_q_norm=max(qn),
+               status_name=STATUS_NAMES.get(st, str(st)))
+    if return_state:
+        out["com"] = state.positions[0, 0]
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -594,16 +597,17 @@ def main(argv=None):
     rv = rotation_vector_rk4(1e-3, 0.5, w0)
     rv_reset = rotation_vector_rk4(1e-3, 0.5, w0, reset=True)
     lg = lie_group_free_body(1e-3, 0.5, w0)
-    top = heavy_top_spherical()
+    top = heavy_top_spherical(t_end=0.5)
     md += ["**3. Global rotation vector vs Lie-group update** (torque-free heavy-top disk, J = (0.234, 0.469, 0.234) "
            "kg m^2, w0 = (0, 150, -4.6) rad/s, h = 1e-3 s, 0.5 s = 12 turns; error = max rotation angle to a "
            "quaternion DOP853 reference):\n", "| method | max rotation error [rad] |", "|---|---|",
            f"| RK4 on the rotation vector, no reset | {np.nanmax(rv['error']):.3g} |",
            f"| RK4 on the rotation vector, reset past pi ({rv_reset['resets']} resets) | {np.nanmax(rv_reset['error']):.2e} |",
            f"| flexwarp node (Lie-group generalized-alpha, rho 0.9) | {np.nanmax(lg['error']):.2e} |",
-           "", f"flexwarp's own spherical joint (heavy top, same data, gravity): {top['status_name']} at t = "
-           f"{top['t_fail']:.3f} s with |q_J| = {top['max_q_norm']:.2f} rad - its exponential coordinates are a global "
-           "rotation vector (limitation to fix: reparametrise q_J past pi, or a Lie-group joint coordinate).\n"]
+           "", f"flexwarp's own spherical joint (heavy top, same data, gravity, 0.5 s): {top['status_name']}"
+           + (f" at t = {top['t_fail']:.3f} s" if top["t_fail"] else "")
+           + f", largest |q_J| = {top['max_q_norm']:.2f} rad: its exponential coordinates are re-charted past pi "
+           "(kernels/integrator.py rechart_spherical); tests/test_stability.py checks order 2 against an ODE.\n"]
 
     # 4. conditioning
     log("4. conditioning")

@@ -15,7 +15,7 @@ import warp as wp
 from flexwarp.errors import InputError
 from flexwarp.kernels import assembly, blocks, integrator
 from flexwarp.kernels.lie import mat66d, vec6d
-from flexwarp.model import Model, State
+from flexwarp.model import JOINT_TYPES, Model, State
 
 STATUS_NAMES = {0: "ok", 1: "newton did not converge", 2: "non-finite state", 3: "singular iteration matrix"}
 
@@ -266,6 +266,8 @@ class GeneralizedAlpha:
         self.s = self.beta * h * h if options.scaled else 1.0
         self.use_graphs = options.use_graphs
         self._graph_state = None
+        jt, jd = model.joint_type.numpy()[: model.n_joint], model.joint_drive.numpy()[: model.n_joint]
+        self._has_spherical = bool(np.any((jt == JOINT_TYPES.index("spherical")) & (jd == 0)))
 
     def initialize(self, state: State):
         """Consistent initial accelerations and multipliers from [[M, B^T], [B, 0]] [vdot; lam] =
@@ -323,6 +325,10 @@ class GeneralizedAlpha:
                   outputs=[state.pose, state.q, state.v, state.vdot, state.a, state.lam, state.time], device=m.device)
         wp.launch(integrator.end_step, dim=m.batch, inputs=[ws.status, ws.iters, state.time, f(o.dt)],
                   outputs=[state.frozen, state.status, state.fail_time, state.newton_iters], device=m.device)
+        if self._has_spherical:
+            wp.launch(integrator.rechart_spherical, dim=(m.n_joint, m.batch),
+                      inputs=[m.joint_type, m.joint_drive, m.joint_coord_adr, m.n_node, state.frozen],
+                      outputs=[state.q, state.v, state.vdot, state.a], device=m.device)
 
     def step(self, state: State):
         """Advances every non-frozen instance by dt, in place. No host synchronisation inside the Newton loop on

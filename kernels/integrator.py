@@ -282,3 +282,62 @@ def static_update(
         q_out[b, i - 6 * n_node] = q_out[b, i - 6 * n_node] + s * sol_in[b, i]
     for i in range(nq, sol_in.shape[1]):
         lam_out[b, i - nq] = lam_out[b, i - nq] + s * sol_in[b, i]
+
+
+JOINT_SPHERICAL = wp.constant(6)  # index in flexwarp.model.JOINT_TYPES
+PI = wp.constant(wp.float64(3.141592653589793))
+
+
+@wp.func
+def so3_tan_dir(q: wp.vec3d, u: wp.vec3d):
+    """DT_SO3(q)[u] u, the derivative of T_SO3 along u applied to u, by a central difference (used only when a
+    chart is switched; error ~1e-10 relative)."""
+    nu = wp.length(u)
+    if nu == wp.float64(0.0):
+        return wp.vec3d()
+    e = wp.float64(1.0e-6) / nu
+    return (lie.so3_tan(q + e * u) - lie.so3_tan(q - e * u)) * u / (lie.TWO * e)
+
+
+@wp.kernel
+def rechart_spherical(
+    # Model:
+    joint_type: wp.array(dtype=int),
+    joint_drive: wp.array(dtype=int),
+    joint_coord_adr: wp.array(dtype=int),
+    n_node: int,
+    # In/out (state):
+    frozen_in: wp.array(dtype=int),
+    q_io: wp.array2d(dtype=wp.float64),
+    v_io: wp.array2d(dtype=wp.float64),
+    vdot_io: wp.array2d(dtype=wp.float64),
+    a_io: wp.array2d(dtype=wp.float64),
+):
+    """Keeps the exponential coordinates q of a passive spherical joint in |q| <= pi, away from the singularity of
+    T_SO3 at 2 pi: q' = q (1 - 2 pi/|q|) is the same rotation; rates follow from the body angular velocity
+    w = T(q) qdot = T(q') qdot' and accelerations from wdot = T(q) qddot + DT(q)[qdot] qdot (also applied to the
+    generalized-alpha pseudo-accelerations a). dim = (n_joint, batch)."""
+    j, b = wp.tid()
+    if joint_type[j] != JOINT_SPHERICAL or joint_drive[j] != 0 or frozen_in[b] != 0:
+        return
+    adr = joint_coord_adr[j]
+    q = wp.vec3d(q_io[b, adr], q_io[b, adr + 1], q_io[b, adr + 2])
+    phi = wp.length(q)
+    if phi <= PI:
+        return
+    q2 = q * (lie.ONE - lie.TWO * PI / phi)
+    t1 = lie.so3_tan(q)
+    t2inv = lie.so3_tan_inv(q2)
+    k0 = 6 * n_node + adr
+    qd = wp.vec3d(v_io[b, k0], v_io[b, k0 + 1], v_io[b, k0 + 2])
+    qd2 = t2inv * (t1 * qd)
+    curv = so3_tan_dir(q, qd) - so3_tan_dir(q2, qd2)
+    qdd = wp.vec3d(vdot_io[b, k0], vdot_io[b, k0 + 1], vdot_io[b, k0 + 2])
+    qdd2 = t2inv * (t1 * qdd + curv)
+    qa = wp.vec3d(a_io[b, k0], a_io[b, k0 + 1], a_io[b, k0 + 2])
+    qa2 = t2inv * (t1 * qa + curv)
+    for c in range(3):
+        q_io[b, adr + c] = q2[c]
+        v_io[b, k0 + c] = qd2[c]
+        vdot_io[b, k0 + c] = qdd2[c]
+        a_io[b, k0 + c] = qa2[c]

@@ -60,12 +60,38 @@ def test_rotation_vector_needs_a_reset_past_pi_lie_group_update_does_not():
     assert lie["status"] == 0 and np.max(lie["error"]) < 5e-3  # second order, no reset, 7 turns
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation: the spherical joint's coordinates are exponential "
-                   "coordinates integrated as vectors, so a fast-spinning heavy top fails when |q_J| nears 2 pi "
-                   "(bench/stability.py, experiment 3); remove this mark once q_J is reparametrised")
+def heavy_top_reference(t_end, w0, mass, inertia, com=(0.0, 1.0, 0.0), g=9.81):
+    """Independent minimal ODE of the heavy top about its fixed pivot: J_O wdot + w x J_O w = m c x R^T g,
+    Rdot = R w~ (DOP853, tight tolerances); returns the COM position R c at t_end."""
+    from scipy.integrate import solve_ivp
+
+    c = np.asarray(com, float)
+    cx = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+    jo = np.diag(inertia) - mass * cx @ cx
+    jinv = np.linalg.inv(jo)
+    gw = np.array([0, 0, -g])
+
+    def rhs(_, y):
+        r, w = y[:9].reshape(3, 3), y[9:]
+        wx = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+        wd = jinv @ (mass * np.cross(c, r.T @ gw) - np.cross(w, jo @ w))
+        return np.concatenate([(r @ wx).ravel(), wd])
+
+    sol = solve_ivp(rhs, (0, t_end), np.concatenate([np.eye(3).ravel(), w0]), method="DOP853", rtol=1e-12, atol=1e-12)
+    return sol.y[:9, -1].reshape(3, 3) @ c
+
+
 def test_heavy_top_on_spherical_joint_passes_two_pi():
-    top = st.heavy_top_spherical(1e-3, 0.1)
-    assert top["status"] == 0
+    """A heavy top spinning at 150 rad/s on a spherical joint makes 12 turns in 0.5 s: its exponential coordinates
+    are re-charted past pi (|q| stays <= pi) and the COM path converges at order 2 to an independent ODE."""
+    w0 = np.array([0.0, 150.0, -4.61538])
+    ref = heavy_top_reference(0.5, w0, st.TOP_MASS, st.TOP_INERTIA)
+    errs = []
+    for h in (5e-4, 2.5e-4):  # 0.075 and 0.0375 rad per step
+        top = st.heavy_top_spherical(h, 0.5, w0=w0, rho_inf=0.9, return_state=True)
+        assert top["status"] == 0 and top["max_q_norm"] <= np.pi + 1e-9
+        errs.append(np.linalg.norm(top["com"] - ref))
+    assert errs[0] < 0.03 and 3.5 < errs[0] / errs[1] < 4.5, errs  # measured 0.0166 m, ratio 4.0
 
 
 def test_unscaled_condition_number_grows_like_h_minus_4_scaled_stays_flat():
