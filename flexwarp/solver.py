@@ -267,7 +267,8 @@ class GeneralizedAlpha:
         self.use_graphs = options.use_graphs
         self._graph_state = None
         jt, jd = model.joint_type.numpy()[: model.n_joint], model.joint_drive.numpy()[: model.n_joint]
-        self._has_spherical = bool(np.any((jt == JOINT_TYPES.index("spherical")) & (jd == 0)))
+        charted = (jt == JOINT_TYPES.index("spherical")) | (jt == JOINT_TYPES.index("planar"))
+        self._has_charts = bool(np.any(charted & (jd == 0)))  # joints whose coordinates are re-charted past pi
 
     def initialize(self, state: State):
         """Consistent initial accelerations and multipliers from [[M, B^T], [B, 0]] [vdot; lam] =
@@ -325,9 +326,9 @@ class GeneralizedAlpha:
                   outputs=[state.pose, state.q, state.v, state.vdot, state.a, state.lam, state.time], device=m.device)
         wp.launch(integrator.end_step, dim=m.batch, inputs=[ws.status, ws.iters, state.time, f(o.dt)],
                   outputs=[state.frozen, state.status, state.fail_time, state.newton_iters], device=m.device)
-        if self._has_spherical:
-            wp.launch(integrator.rechart_spherical, dim=(m.n_joint, m.batch),
-                      inputs=[m.joint_type, m.joint_drive, m.joint_coord_adr, m.n_node, state.frozen],
+        if self._has_charts:
+            wp.launch(integrator.rechart_joints, dim=(m.n_joint, m.batch),
+                      inputs=[m.joint_type, m.joint_drive, m.joint_coord_adr, m.joint_axes, m.n_node, state.frozen],
                       outputs=[state.q, state.v, state.vdot, state.a], device=m.device)
 
     def step(self, state: State):

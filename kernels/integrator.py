@@ -3,7 +3,7 @@ configuration update, Newton update, convergence test, commit, and the static up
 import warp as wp
 
 from flexwarp.kernels import lie
-from flexwarp.kernels.lie import mat66d, vec6d
+from flexwarp.kernels.lie import mat63d, mat66d, vec6d
 
 wp.set_module_options({"enable_backward": False})
 
@@ -284,27 +284,29 @@ def static_update(
         lam_out[b, i - nq] = lam_out[b, i - nq] + s * sol_in[b, i]
 
 
-JOINT_SPHERICAL = wp.constant(6)  # index in flexwarp.model.JOINT_TYPES
+JOINT_PLANAR = wp.constant(5)  # indices in flexwarp.model.JOINT_TYPES
+JOINT_SPHERICAL = wp.constant(6)
 PI = wp.constant(wp.float64(3.141592653589793))
 
 
 @wp.func
-def so3_tan_dir(q: wp.vec3d, u: wp.vec3d):
-    """DT_SO3(q)[u] u, the derivative of T_SO3 along u applied to u, by a central difference (used only when a
+def se3_tan_dir(x: vec6d, u: vec6d):
+    """DT_SE3(x)[u] u, the derivative of T_SE3 along u applied to u, by a central difference (used only when a
     chart is switched; error ~1e-10 relative)."""
     nu = wp.length(u)
     if nu == wp.float64(0.0):
-        return wp.vec3d()
+        return vec6d()
     e = wp.float64(1.0e-6) / nu
-    return (lie.so3_tan(q + e * u) - lie.so3_tan(q - e * u)) * u / (lie.TWO * e)
+    return (lie.se3_tan(x + e * u) - lie.se3_tan(x - e * u)) * u / (lie.TWO * e)
 
 
 @wp.kernel
-def rechart_spherical(
+def rechart_joints(
     # Model:
     joint_type: wp.array(dtype=int),
     joint_drive: wp.array(dtype=int),
     joint_coord_adr: wp.array(dtype=int),
+    joint_axes: wp.array2d(dtype=mat63d),
     n_node: int,
     # In/out (state):
     frozen_in: wp.array(dtype=int),
@@ -313,29 +315,34 @@ def rechart_spherical(
     vdot_io: wp.array2d(dtype=wp.float64),
     a_io: wp.array2d(dtype=wp.float64),
 ):
-    """Keeps the exponential coordinates q of a passive spherical joint in |q| <= pi, away from the singularity of
-    T_SO3 at 2 pi: q' = q (1 - 2 pi/|q|) is the same rotation; rates follow from the body angular velocity
-    w = T(q) qdot = T(q') qdot' and accelerations from wdot = T(q) qddot + DT(q)[qdot] qdot (also applied to the
-    generalized-alpha pseudo-accelerations a). dim = (n_joint, batch)."""
+    """Keeps the exponential coordinates of passive planar and spherical joints on the principal chart (relative
+    rotation <= pi), away from the singularity of T at 2 pi: x = A q is replaced by x' = log(exp(x)), the same
+    relative motion, q' = A^T x'; rates follow from the joint twist V = T(x) A qdot = T(x') A qdot' and
+    accelerations from Vdot = T(x) A qddot + DT(x)[A qdot] A qdot (also applied to the generalized-alpha
+    pseudo-accelerations a). dim = (n_joint, batch)."""
     j, b = wp.tid()
-    if joint_type[j] != JOINT_SPHERICAL or joint_drive[j] != 0 or frozen_in[b] != 0:
+    kind = joint_type[j]
+    if (kind != JOINT_SPHERICAL and kind != JOINT_PLANAR) or joint_drive[j] != 0 or frozen_in[b] != 0:
         return
     adr = joint_coord_adr[j]
+    axes = joint_axes[b % joint_axes.shape[0], j]
     q = wp.vec3d(q_io[b, adr], q_io[b, adr + 1], q_io[b, adr + 2])
-    phi = wp.length(q)
-    if phi <= PI:
+    x = axes * q
+    if wp.length(lie.ang(x)) <= PI:
         return
-    q2 = q * (lie.ONE - lie.TWO * PI / phi)
-    t1 = lie.so3_tan(q)
-    t2inv = lie.so3_tan_inv(q2)
+    x2 = lie.se3_log(lie.se3_exp(x))
+    at = wp.transpose(axes)
+    t1 = lie.se3_tan(x)
+    t2inv = lie.se3_tan_inv(x2)
     k0 = 6 * n_node + adr
     qd = wp.vec3d(v_io[b, k0], v_io[b, k0 + 1], v_io[b, k0 + 2])
-    qd2 = t2inv * (t1 * qd)
-    curv = so3_tan_dir(q, qd) - so3_tan_dir(q2, qd2)
+    qd2 = at * (t2inv * (t1 * (axes * qd)))
+    curv = se3_tan_dir(x, axes * qd) - se3_tan_dir(x2, axes * qd2)
     qdd = wp.vec3d(vdot_io[b, k0], vdot_io[b, k0 + 1], vdot_io[b, k0 + 2])
-    qdd2 = t2inv * (t1 * qdd + curv)
+    qdd2 = at * (t2inv * (t1 * (axes * qdd) + curv))
     qa = wp.vec3d(a_io[b, k0], a_io[b, k0 + 1], a_io[b, k0 + 2])
-    qa2 = t2inv * (t1 * qa + curv)
+    qa2 = at * (t2inv * (t1 * (axes * qa) + curv))
+    q2 = at * x2
     for c in range(3):
         q_io[b, adr + c] = q2[c]
         v_io[b, k0 + c] = qd2[c]

@@ -141,3 +141,34 @@ def test_largest_stable_step_by_bisection():
     f5 = st.largest_step("FF", 1, 0.5, ratio=1.2)
     f9 = st.largest_step("FF", 1, 0.9, ratio=1.2)
     assert f5["h_ok"] > 0.1 and f9["h_ok"] < 0.05
+
+
+def test_planar_joint_spins_through_many_turns():
+    """A free body on a planar joint, spinning at 20 rad/s while sliding: 6 turns in 2 s. The joint's exponential
+    coordinates are re-charted past pi; position and angle converge at order 2 to the exact uniform motion."""
+    from flexwarp.builder import SceneBuilder
+    from flexwarp.solver import GeneralizedAlpha, SolverOptions
+
+    vel, omega, t_end = np.array([0.3, -0.2, 0.0]), 20.0, 2.0
+    errs = []
+    for h in (2e-3, 1e-3):
+        b = SceneBuilder(gravity=(0, 0, -9.81))
+        body = b.add_body(1.0, [0.01, 0.02, 0.03], position=(0, 0, 0))
+        b.set_velocity(body, np.r_[vel, 0, 0, omega])
+        b.add_joint("planar", None, body, position=(0, 0, 0), axis=(0, 0, 1))
+        model, state = b.finalize()
+        v = state.v.numpy()
+        v[0, 6:9] = [vel[0], vel[1], omega]  # joint rates consistent with the body's twist (q = 0)
+        state.v.assign(v)
+        sim = GeneralizedAlpha(model, SolverOptions(dt=h, rho_inf=0.9))
+        sim.initialize(state)
+        qmax = 0.0
+        for _ in range(int(round(t_end / h))):
+            sim.step(state)
+            qmax = max(qmax, abs(state.q.numpy()[0, 2]))
+        assert state.status.numpy()[0] == 0 and qmax <= np.pi + 1e-9
+        r = state.rotations[0, 0]
+        ang = np.arctan2(r[1, 0], r[0, 0])
+        errs.append(np.linalg.norm(state.positions[0, 0] - vel * t_end)
+                    + abs(np.remainder(ang - omega * t_end + np.pi, 2 * np.pi) - np.pi))
+    assert errs[0] < 5e-3 and 3.5 < errs[0] / errs[1] < 4.5, errs  # measured 2.0e-3, ratio 4.0
