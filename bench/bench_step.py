@@ -144,7 +144,6 @@ def growth_chart(results, path, devname):
             if len(pts) > 1:
                 x, y = zip(*pts)
                 ax.loglog(x, y, "o-", label=f"batch {batch}, h = {dt:g}")
-    xs = [1, 40]
     ax.set_xlabel("elements per link")
     ax.set_ylabel("time per instance-step [us]")
     ax.set_title(f"FF growth on {devname}")

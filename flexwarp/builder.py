@@ -6,7 +6,7 @@ the same topology (`finalize_batch`); parameters identical across instances are 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
@@ -289,7 +289,6 @@ class SceneBuilder:
         if not (isinstance(pitch, (int, float)) and math.isfinite(pitch)):
             raise InputError(f"joint.pitch must be a finite number, got {pitch!r}")
         axes = joint_axes(kind, float(pitch))
-        k = int(np.count_nonzero(np.any(axes != 0, axis=0))) if kind != "screw" else 1
         k = {"rigid": 0, "revolute": 1, "prismatic": 1, "screw": 1, "cylindrical": 2, "planar": 3, "spherical": 3}[kind]
         drives = None
         if drive is not None:
@@ -351,7 +350,7 @@ class SceneBuilder:
     def instance_arrays(self) -> dict:
         """NumPy parameters of this instance, each with a leading instance axis of 1."""
         self.validate()
-        ne, nj = len(self.elements), len(self.joints)
+        nj = len(self.joints)
 
         def stack(items, shape):
             a = np.zeros((1, max(len(items), 1)) + shape)

@@ -37,7 +37,7 @@ def export_usda(path, t, poses, names, fps=None, radius=0.01):
     tcps = fps or (1.0 / dt if dt > 0 else 24.0)
     used: set = set()
     out = ["#usda 1.0", "(", '    defaultPrim = "World"', "    metersPerUnit = 1", '    upAxis = "Z"',
-           f"    startTimeCode = 0", f"    endTimeCode = {len(t) - 1}", f"    timeCodesPerSecond = {tcps:.9g}", ")", "",
+           "    startTimeCode = 0", f"    endTimeCode = {len(t) - 1}", f"    timeCodesPerSecond = {tcps:.9g}", ")", "",
            'def Xform "World"', "{"]
     for i, name in enumerate(names):
         ident = _ident(str(name), used)
@@ -47,7 +47,7 @@ def export_usda(path, t, poses, names, fps=None, radius=0.01):
         out.extend(f"            {k}: {_matrix(poses[k, i])}," for k in range(len(t)))
         out.append("        }")
         out.append('        uniform token[] xformOpOrder = ["xformOp:transform"]')
-        out.append(f'        def Sphere "marker"')
+        out.append('        def Sphere "marker"')
         out.append("        {")
         out.append(f"            double radius = {radius:.9g}")
         out.append("        }")

@@ -6,7 +6,7 @@ import pytest
 from flexwarp import se3np
 from flexwarp.builder import Drive, SceneBuilder
 from flexwarp.sections import Material, Section
-from harness import Evaluator, config_jacobian_fd, random_rotation, vector_jacobian_fd
+from harness import Evaluator, config_jacobian_fd, vector_jacobian_fd
 
 MAT = Material(E=2.0e7, nu=0.3, rho=1000.0)
 SEC = Section.rectangle(0.05, 0.08)
@@ -81,11 +81,6 @@ def test_driven_joint_time_derivative(rng):
     ev = Evaluator(model, state)
     pose, q = jittered_state(b, model, rng)
     v = rng.normal(size=model.nq) * 0.5
-    r0, _ = ev.eval(pose, q, v, np.zeros(model.nq), np.zeros(model.nc), (1.0, 0.0, 1.0, 0.0))
-    ev.ws.active.fill_(1)
-    from flexwarp.solver import assemble
-    import warp as wp
-    from flexwarp.kernels.lie import mat66d
 
     def phi_at(t):
         p = np.array([pose[i] @ se3np.exp(t * v[6 * i : 6 * i + 6]) for i in range(model.n_node)])

@@ -1,6 +1,4 @@
 """The main job: the two-link command's output contract and the flexible models' sag physics (formulation Sec. 7.2)."""
-import math
-
 import numpy as np
 import pytest
 
