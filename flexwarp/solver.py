@@ -33,7 +33,9 @@ def alpha_coefficients(rho_inf: float):
 @dataclass
 class SolverOptions:
     """dt: step [s]; rho_inf: spectral radius at infinity in [0, 1]; max_iter: Newton cap per step;
-    atol [m, rad] / rtol [-]: weighted increment test; scaled: Bottasso scaling of the iteration matrix."""
+    atol [m, rad] / rtol [-]: weighted increment test; scaled: Bottasso scaling of the iteration matrix;
+    linear_solver: "auto" (structured elimination unless beam elements form a cycle), "structured" or "dense"
+    (reference LU); use_graphs: replay the step from captured graphs after the first one."""
 
     dt: float
     rho_inf: float = 0.5

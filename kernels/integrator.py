@@ -10,7 +10,6 @@ wp.set_module_options({"enable_backward": False})
 STATUS_OK = wp.constant(0)
 STATUS_NOT_CONVERGED = wp.constant(1)
 STATUS_NONFINITE = wp.constant(2)
-STATUS_SINGULAR = wp.constant(3)
 
 
 @wp.kernel
