@@ -2,29 +2,10 @@
 closed forms at the straight reference, expm-based quadrature of int Q^T M Q ds, finite differences,
 rigid-body Newton-Euler and the Euler-Lagrange equations of the element kinetic energy."""
 import numpy as np
-import pytest
 from scipy.linalg import expm
 
 from beam_inertia_probe import run_inertia, run_section
-
-
-def skew(a):
-    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-
-
-def tilde(x):
-    m = np.zeros((4, 4))
-    m[:3, :3] = skew(x[3:])
-    m[:3, 3] = x[:3]
-    return m
-
-
-def hat(x):
-    m = np.zeros((6, 6))
-    m[:3, :3] = skew(x[3:])
-    m[:3, 3:] = skew(x[:3])
-    m[3:, 3:] = skew(x[3:])
-    return m
+from se3ref import hat, skew, tilde
 
 
 def adjoint(h):

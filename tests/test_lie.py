@@ -2,31 +2,12 @@
 import math
 
 import numpy as np
-import pytest
 from scipy.linalg import expm
 
 from lie_probe import run_lie, run_so3_log
+from se3ref import hat, skew, tilde
 
 ANGLES = [1e-9, 1e-5, 0.1, 0.2, 0.249, 0.251, 0.3, 1.0, 2.5, 3.0]
-
-
-def skew(a):
-    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-
-
-def tilde(x):
-    m = np.zeros((4, 4))
-    m[:3, :3] = skew(x[3:])
-    m[:3, 3] = x[:3]
-    return m
-
-
-def hat(x):
-    m = np.zeros((6, 6))
-    m[:3, :3] = skew(x[3:])
-    m[:3, 3:] = skew(x[:3])
-    m[3:, 3:] = skew(x[3:])
-    return m
 
 
 def tan_series(x, terms=60):
