@@ -8,9 +8,22 @@ import sys
 from flexwarp.errors import InputError
 
 
+def check_device(name: str) -> str:
+    """Returns the device name, or raises InputError naming the devices this machine has."""
+    import warp as wp
+
+    try:
+        wp.get_device(name)
+    except (ValueError, RuntimeError):
+        have = ", ".join(d.alias for d in wp.get_devices())
+        raise InputError(f"--device {name!r} is not available on this machine (devices: {have})") from None
+    return name
+
+
 def _two_link(args):
     from flexwarp import twolink
 
+    check_device(args.device)
     if args.study:
         steps = [float(h) for h in args.steps.split(",")] if args.steps else twolink.STUDY_STEPS
         rows, table = twolink.study(steps=steps, out_dir=args.out_dir, device=args.device, rho_inf=args.rho_inf,

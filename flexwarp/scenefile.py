@@ -1481,6 +1481,9 @@ def _run(argv):
     p.add_argument("--checkpoint-every", type=_pos_int, default=0, help="steps between checkpoints")
     p.add_argument("--resume", help="continue from a checkpoint (same scene, batch and solver settings)")
     a = p.parse_args(argv)
+    from flexwarp.cli import check_device
+
+    check_device(a.device)
     scene = load_scene(a.scene)
     try:
         res = run_scene(scene, batch=a.batch, device=a.device, dt=a.dt, t_end=a.t_end, progress=not a.quiet,

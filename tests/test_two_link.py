@@ -65,3 +65,8 @@ def test_study_writes_table_and_figure(tmp_path, capsys):
 def test_bad_cli_input_is_a_clear_error(capsys):
     assert main(["two-link", "--dt", "-1"]) == 2
     assert "--dt must be a positive number, got -1" in capsys.readouterr().err
+
+
+def test_unavailable_device_is_a_clear_error(capsys):
+    assert main(["two-link", "--device", "cuda:7", "--quiet"]) == 2
+    assert "--device 'cuda:7' is not available on this machine" in capsys.readouterr().err
