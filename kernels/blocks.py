@@ -12,6 +12,7 @@ Only the structurally non-zero border columns of D_i, C_i are visited. Then Z z 
 """
 import warp as wp
 
+from flexwarp.kernels.assembly import read6
 from flexwarp.kernels.lie import mat66d, vec6d
 
 wp.set_module_options({"enable_backward": False})
@@ -204,9 +205,7 @@ def structured_solve(
         sol_out[b, c0 + z] = -resid_in[b, c0 + z]
     # rhs of the nodes lives in gvec until eliminated
     for n0 in range(n_node):
-        q0 = 6 * n0
-        gvec[n0, b] = -vec6d(resid_in[b, q0], resid_in[b, q0 + 1], resid_in[b, q0 + 2], resid_in[b, q0 + 3],
-                             resid_in[b, q0 + 4], resid_in[b, q0 + 5])
+        gvec[n0, b] = -read6(resid_in, b, 6 * n0)
     for k in range(n_node):
         i = elim_order[k]
         p = elim_parent[i]
@@ -248,10 +247,7 @@ def structured_solve(
         np_ = elim_parent[ni]
         x = gvec[ni, b]
         if np_ >= 0:
-            r1 = 6 * np_
-            xp = vec6d(sol_out[b, r1], sol_out[b, r1 + 1], sol_out[b, r1 + 2], sol_out[b, r1 + 3], sol_out[b, r1 + 4],
-                       sol_out[b, r1 + 5])
-            x = x - lmat[ni, b] * xp
+            x = x - lmat[ni, b] * read6(sol_out, b, 6 * np_)
         for zk in range(elim_ncols[ni]):
             zb = elim_cols[ni, zk]
             x = x - gmat[ni, zb, b] * sol_out[b, c0 + zb]

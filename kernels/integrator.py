@@ -3,6 +3,7 @@ configuration update, Newton update, convergence test, commit, and the static up
 import warp as wp
 
 from flexwarp.kernels import lie
+from flexwarp.kernels.assembly import read6
 from flexwarp.kernels.lie import mat63d, mat66d, vec6d
 
 wp.set_module_options({"enable_backward": False})
@@ -62,8 +63,7 @@ def configure(
     if active_in[b] == 0:
         return
     if i < n_node:
-        r0 = 6 * i
-        x = h * vec6d(dq_in[b, r0], dq_in[b, r0 + 1], dq_in[b, r0 + 2], dq_in[b, r0 + 3], dq_in[b, r0 + 4], dq_in[b, r0 + 5])
+        x = h * read6(dq_in, b, 6 * i)
         pose_out[b, i] = pose_n_in[b, i] * lie.se3_exp(x)
         tan_out[b, i] = lie.se3_tan(x)
     else:
@@ -274,8 +274,7 @@ def static_update(
     if big > max_rotation:
         s = max_rotation / big
     for i in range(n_node):
-        r0 = 6 * i
-        x = s * vec6d(sol_in[b, r0], sol_in[b, r0 + 1], sol_in[b, r0 + 2], sol_in[b, r0 + 3], sol_in[b, r0 + 4], sol_in[b, r0 + 5])
+        x = s * read6(sol_in, b, 6 * i)
         pose_out[b, i] = pose_out[b, i] * lie.se3_exp(x)
     for i in range(6 * n_node, nq):
         q_out[b, i - 6 * n_node] = q_out[b, i - 6 * n_node] + s * sol_in[b, i]
