@@ -1108,14 +1108,20 @@ def save_checkpoint(path, state, step, solver: SolverSpec, builder, batch, devic
     _atomic_savez(path, data, "--checkpoint")
 
 
-def load_checkpoint(path) -> dict:
+def _read_npz(path, missing: str, unreadable: str) -> dict:
+    """All arrays of an .npz file; a missing or unreadable file is an InputError ("<missing> does not exist",
+    "<unreadable> (<reason>)")."""
     try:
         with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
+            return {k: z[k] for k in z.files}
     except FileNotFoundError:
-        raise InputError(f"--resume: checkpoint {str(path)!r} does not exist") from None
+        raise InputError(f"{missing} does not exist") from None
     except (OSError, ValueError, EOFError) as e:
-        raise InputError(f"--resume: {str(path)!r} is not a readable .npz checkpoint ({e})") from None
+        raise InputError(f"{unreadable} ({e})") from None
+
+
+def load_checkpoint(path) -> dict:
+    data = _read_npz(path, f"--resume: checkpoint {str(path)!r}", f"--resume: {str(path)!r} is not a readable .npz checkpoint")
     if str(data.get("format", "")) != CHECKPOINT_FORMAT:
         raise InputError(f"--resume: {str(path)!r} is not a flexwarp checkpoint (format {str(data.get('format'))!r}, "
                          f"expected {CHECKPOINT_FORMAT!r})")
@@ -1259,13 +1265,7 @@ def run_scene(scene, batch=1, device="cpu", dt=None, t_end=None, progress=False,
 # plots
 # ---------------------------------------------------------------------------------------------------------------
 def _load_run(path) -> dict:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise InputError(f"run file {str(path)!r} does not exist") from None
-    except (OSError, ValueError, EOFError) as e:
-        raise InputError(f"run file {str(path)!r} is not a readable .npz ({e})") from None
+    data = _read_npz(path, f"run file {str(path)!r}", f"run file {str(path)!r} is not a readable .npz")
     for k in ("t", "positions", "frames", "pose0"):
         if k not in data:
             raise InputError(f"run file {str(path)!r} has no {k!r}: expected the output of `flexwarp run --out`")
