@@ -327,13 +327,10 @@ def rotation_vector_rk4(h, t_end, w0, reset=False, inertia=TOP_INERTIA):
 
 
 def lie_group_free_body(h, t_end, w0, rho_inf=0.9, inertia=TOP_INERTIA):
-    """The same body as one flexwarp node (Lie-group generalized-alpha, H <- H exp(h Dq)). A second, clamped body
-    is added only because the solver needs at least one joint (a model without constraints is flagged singular)."""
+    """The same body as one flexwarp node (Lie-group generalized-alpha, H <- H exp(h Dq)), with no joint."""
     b = SceneBuilder(gravity=(0, 0, 0))
     n = b.add_body(TOP_MASS, inertia)
     b.set_velocity(n, np.r_[0.0, 0.0, 0.0, w0])
-    d = b.add_body(1.0, [1.0, 1.0, 1.0], position=(5.0, 0, 0))
-    b.add_joint("rigid", None, d)
     model, state = b.finalize()
     sim = GeneralizedAlpha(model, SolverOptions(dt=h, rho_inf=rho_inf))
     sim.initialize(state)
