@@ -180,9 +180,9 @@ def mechanical_energy(model, state, builder):
     ke = sum(0.5 * v[6 * i : 6 * i + 6] @ nm[i] @ v[6 * i : 6 * i + 6] for i in range(model.n_node))
     se = 0.0
     for e in builder.elements:
-        a, b = e["nodes"]
-        eps = (se3np.log(se3np.inv(pose[a]) @ pose[b]) - e["d0"]) / e["length"]
-        se += 0.5 * e["length"] * eps @ e["stiffness"] @ eps
+        a, b = e.nodes
+        eps = (se3np.log(se3np.inv(pose[a]) @ pose[b]) - e.d0) / e.length
+        se += 0.5 * e.length * eps @ e.stiffness @ eps
     return float(ke), float(se)
 
 

@@ -13,10 +13,9 @@ import warp as wp
 
 from flexwarp import se3np
 from flexwarp.errors import InputError
-from flexwarp.model import INERTIA_MODES, JOINT_TYPES, WARP_DTYPES, Model, State
+from flexwarp.kernels.codes import DRIVE_LABELS, INERTIA_LABELS, JOINT_LABELS, DriveKind, JointType
+from flexwarp.model import WARP_DTYPES, Model, State
 from flexwarp.sections import Material, Section
-
-DRIVE_KINDS = {"passive": 0, "rest_to_rest": 1, "constant_velocity": 2, "sine": 3, "spinup": 4, "target": 5}
 
 # joint axes A (columns in [U; W] order, joint axis = local z of the joint frame), formulation Sec. 4.1
 def joint_axes(kind: str, pitch: float = 0.0) -> np.ndarray:
@@ -48,8 +47,8 @@ class Drive:
     phase: float = 0.0
 
     def __post_init__(self):
-        if self.kind not in DRIVE_KINDS or self.kind == "passive":
-            raise InputError(f"drive.kind must be one of {sorted(k for k in DRIVE_KINDS if k != 'passive')}, got {self.kind!r}")
+        if self.kind not in DRIVE_LABELS:
+            raise InputError(f"drive.kind must be one of {list(DRIVE_LABELS)}, got {self.kind!r}")
         for name in ("q0", "amplitude", "duration", "phase"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
@@ -77,16 +76,57 @@ class Drive:
     def target(q0=0.0):
         return Drive("target", q0)
 
+    @property
+    def code(self) -> DriveKind:
+        return DriveKind.from_label(self.kind)
+
     def params(self):
         return np.array([self.q0, self.amplitude, self.duration, self.phase])
 
     def initial(self):
-        """q, qdot at t = 0 (NumPy mirror of kernels.assembly.drive_eval)."""
-        if self.kind == "constant_velocity":
-            return self.q0, self.duration
-        if self.kind == "sine":
-            return self.q0 + self.amplitude * math.sin(self.phase), self.amplitude * self.duration * math.cos(self.phase)
-        return self.q0, 0.0
+        """q, qdot at t = 0 (from flexwarp.drive_law, the host twin of the kernel's drive law)."""
+        from flexwarp.drive_law import drive_law
+
+        q, qd, _ = drive_law(self.code, self.params(), 0.0)
+        return float(q), float(qd)
+
+
+@dataclass
+class ElementRecord:
+    """One two-node beam element of a builder (formulation Sec. 2)."""
+
+    nodes: tuple  # (node A, node B)
+    length: float  # undeformed length L [m]
+    d0: np.ndarray  # reference relative configuration log(H_A0^-1 H_B0) [m, rad], (6,)
+    stiffness: np.ndarray  # sectional stiffness K [N, N m^2], (6, 6)
+    mass: np.ndarray  # sectional mass M_cs [kg/m, kg m], (6, 6)
+
+
+@dataclass
+class JointRecord:
+    """One low pair of a builder (formulation Sec. 4)."""
+
+    type: JointType
+    parent: int  # node index, -1 = ground
+    child: int
+    axes: np.ndarray  # A, (6, 3), first `ncoord` columns used
+    ca: np.ndarray  # joint frame on the parent C_A, (4, 4)
+    cb: np.ndarray  # joint frame on the child C_B, (4, 4)
+    damping: np.ndarray  # viscous damping per coordinate [N m s/rad or N s/m], (3,)
+    drive: DriveKind
+    drive_params: np.ndarray  # (q0, amplitude, duration or rate, phase) per coordinate, (3, 4)
+    q0: np.ndarray  # initial coordinates [rad or m], (3,)
+    qd0: np.ndarray  # initial rates [rad/s or m/s], (3,)
+    name: str
+
+    @property
+    def ncoord(self) -> int:
+        return self.type.ncoord
+
+    @property
+    def kind(self) -> str:
+        """Type name ("revolute", ...)."""
+        return self.type.label
 
 
 @dataclass
@@ -153,8 +193,8 @@ class SceneBuilder:
     """
 
     def __init__(self, gravity=(0.0, 0.0, -9.81), inertia: str = "lumped"):
-        if inertia not in INERTIA_MODES:
-            raise InputError(f"inertia must be one of {INERTIA_MODES}, got {inertia!r}")
+        if inertia not in INERTIA_LABELS:
+            raise InputError(f"inertia must be one of {INERTIA_LABELS}, got {inertia!r}")
         self.gravity = _vec("gravity", gravity)
         self.inertia = inertia
         self.node_pose: list[np.ndarray] = []
@@ -162,8 +202,8 @@ class SceneBuilder:
         self.node_mass: list[np.ndarray] = []
         self.node_load: list[np.ndarray] = []
         self.node_names: list[str] = []
-        self.elements: list[dict] = []
-        self.joints: list[dict] = []
+        self.elements: list[ElementRecord] = []
+        self.joints: list[JointRecord] = []
 
     # ---- nodes and bodies ----
     def add_node(self, pose=None, name=None) -> int:
@@ -264,7 +304,7 @@ class SceneBuilder:
             if self.inertia == "lumped":
                 for n in (a, b):
                     self.node_mass[n] += 0.5 * length * mcs
-            self.elements.append(dict(nodes=(a, b), length=length, d0=d0, stiffness=kcs, mass=mcs))
+            self.elements.append(ElementRecord(nodes=(a, b), length=length, d0=d0, stiffness=kcs, mass=mcs))
             elems.append(len(self.elements) - 1)
         return Beam(nodes, elems, name or f"beam{len(self.elements)}")
 
@@ -274,8 +314,9 @@ class SceneBuilder:
         """Low pair between node `parent` (None = ground) and node `child`. The joint frame (world pose at the
         initial configuration) is `frame`, or built at `position` with local z along `axis`. drive: a Drive (or a
         list, one per coordinate) for a driven joint; damping: viscous damping of passive coordinates."""
-        if kind not in JOINT_TYPES:
-            raise InputError(f"joint.type must be one of {JOINT_TYPES}, got {kind!r}")
+        if kind not in JOINT_LABELS:
+            raise InputError(f"joint.type must be one of {JOINT_LABELS}, got {kind!r}")
+        jtype = JointType.from_label(kind)
         if parent is not None:
             self._check_node("joint.parent", parent)
         self._check_node("joint.child", child)
@@ -289,7 +330,7 @@ class SceneBuilder:
         if not (isinstance(pitch, (int, float)) and math.isfinite(pitch)):
             raise InputError(f"joint.pitch must be a finite number, got {pitch!r}")
         axes = joint_axes(kind, float(pitch))
-        k = {"rigid": 0, "revolute": 1, "prismatic": 1, "screw": 1, "cylindrical": 2, "planar": 3, "spherical": 3}[kind]
+        k = jtype.ncoord
         drives = None
         if drive is not None:
             if k == 0:
@@ -316,9 +357,10 @@ class SceneBuilder:
         if drives is not None:
             for c, d in enumerate(drives):
                 dp[c] = d.params()
-        self.joints.append(dict(kind=kind, parent=-1 if parent is None else parent, child=child, k=k, axes=axes,
-                                ca=ca, cb=cb, damping=damp, drive=DRIVE_KINDS[drives[0].kind] if drives else 0,
-                                drive_params=dp, q0=q0, qd0=qd0, name=name or f"joint{len(self.joints)}"))
+        self.joints.append(JointRecord(type=jtype, parent=-1 if parent is None else parent, child=child, axes=axes,
+                                       ca=ca, cb=cb, damping=damp,
+                                       drive=drives[0].code if drives else DriveKind.PASSIVE, drive_params=dp,
+                                       q0=q0, qd0=qd0, name=name or f"joint{len(self.joints)}"))
         return len(self.joints) - 1
 
     def _check_node(self, field_name, node):
@@ -332,9 +374,9 @@ class SceneBuilder:
             raise InputError("scene has no nodes")
         attached = set()
         for e in self.elements:
-            attached.update(e["nodes"])
+            attached.update(e.nodes)
         for j in self.joints:
-            attached.update([j["parent"], j["child"]])
+            attached.update([j.parent, j.child])
         for i in range(nn):
             m = self.node_mass[i]
             if i not in attached and m[0, 0] <= 0:
@@ -342,8 +384,8 @@ class SceneBuilder:
         # every node must carry mass in some direction unless the consistent beam inertia provides it
         if self.inertia == "lumped":
             for i in range(nn):
-                if self.node_mass[i][0, 0] <= 0 and not any(i in e["nodes"] for e in self.elements):
-                    joined = [j for j in self.joints if i in (j["parent"], j["child"])]
+                if self.node_mass[i][0, 0] <= 0 and not any(i in e.nodes for e in self.elements):
+                    joined = [j for j in self.joints if i in (j.parent, j.child)]
                     if not joined:
                         raise InputError(f"node {self.node_names[i]!r} is massless")
 
@@ -360,36 +402,36 @@ class SceneBuilder:
 
         dp = np.zeros((1, max(3 * nj, 1), 4))
         for j, jt in enumerate(self.joints):
-            dp[0, 3 * j : 3 * j + 3] = jt["drive_params"]
+            dp[0, 3 * j : 3 * j + 3] = jt.drive_params
         return dict(
-            elem_length=stack([e["length"] for e in self.elements], ()),
-            elem_d0=stack([e["d0"] for e in self.elements], (6,)),
-            elem_stiffness=stack([e["stiffness"] for e in self.elements], (6, 6)),
-            elem_mass=stack([e["mass"] for e in self.elements], (6, 6)),
+            elem_length=stack([e.length for e in self.elements], ()),
+            elem_d0=stack([e.d0 for e in self.elements], (6,)),
+            elem_stiffness=stack([e.stiffness for e in self.elements], (6, 6)),
+            elem_mass=stack([e.mass for e in self.elements], (6, 6)),
             node_mass=stack(self.node_mass, (6, 6)),
             node_load=stack(self.node_load, (6,)),
-            joint_frame_parent=stack([j["ca"] for j in self.joints], (4, 4)),
-            joint_frame_child=stack([j["cb"] for j in self.joints], (4, 4)),
-            joint_axes=stack([j["axes"] for j in self.joints], (6, 3)),
-            joint_damping=stack([j["damping"] for j in self.joints], (3,)),
+            joint_frame_parent=stack([j.ca for j in self.joints], (4, 4)),
+            joint_frame_child=stack([j.cb for j in self.joints], (4, 4)),
+            joint_axes=stack([j.axes for j in self.joints], (6, 3)),
+            joint_damping=stack([j.damping for j in self.joints], (3,)),
             drive_params=dp,
         )
 
     def topology(self) -> dict:
         adr, coord_adr = 0, []
         for j in self.joints:
-            if j["drive"] == 0 and j["k"] > 0:
+            if j.drive == DriveKind.PASSIVE and j.ncoord > 0:
                 coord_adr.append(adr)
-                adr += j["k"]
+                adr += j.ncoord
             else:
                 coord_adr.append(-1)
         return dict(
             n_node=len(self.node_pose), n_elem=len(self.elements), n_joint=len(self.joints), n_jcoord=adr,
-            elem_node=[e["nodes"] for e in self.elements],
-            joint_type=[JOINT_TYPES.index(j["kind"]) for j in self.joints],
-            joint_parent=[j["parent"] for j in self.joints], joint_child=[j["child"] for j in self.joints],
-            joint_ncoord=[j["k"] for j in self.joints], joint_coord_adr=coord_adr,
-            joint_drive=[j["drive"] for j in self.joints], inertia=self.inertia, gravity=tuple(self.gravity),
+            elem_node=[e.nodes for e in self.elements],
+            joint_type=[int(j.type) for j in self.joints],
+            joint_parent=[j.parent for j in self.joints], joint_child=[j.child for j in self.joints],
+            joint_ncoord=[j.ncoord for j in self.joints], joint_coord_adr=coord_adr,
+            joint_drive=[int(j.drive) for j in self.joints], inertia=self.inertia, gravity=tuple(self.gravity),
         )
 
     def initial_state_arrays(self) -> dict:
@@ -401,12 +443,13 @@ class SceneBuilder:
         q = np.zeros(max(topo["n_jcoord"], 1))
         for j, adr in zip(self.joints, topo["joint_coord_adr"]):
             if adr >= 0:
-                q[adr : adr + j["k"]] = j["q0"][: j["k"]]
-                v[6 * topo["n_node"] + adr : 6 * topo["n_node"] + adr + j["k"]] = j["qd0"][: j["k"]]
+                k = j.ncoord
+                q[adr : adr + k] = j.q0[:k]
+                v[6 * topo["n_node"] + adr : 6 * topo["n_node"] + adr + k] = j.qd0[:k]
         dt = np.zeros((max(3 * len(self.joints), 1), 3))
         for j, jt in enumerate(self.joints):
-            if jt["drive"] == DRIVE_KINDS["target"]:
-                dt[3 * j : 3 * j + 3, 0] = jt["q0"]
+            if jt.drive == DriveKind.TARGET:
+                dt[3 * j : 3 * j + 3, 0] = jt.q0
         return dict(pose=np.array(self.node_pose), q=q, v=v, drive_target=dt)
 
     def finalize(self, batch: int = 1, device: str = "cpu"):
@@ -448,7 +491,7 @@ def finalize_batch(builders, device: str = "cpu", batch: int | None = None):
         joint_type=iarr(topo["joint_type"]), joint_parent=iarr(topo["joint_parent"]), joint_child=iarr(topo["joint_child"]),
         joint_ncoord=iarr(topo["joint_ncoord"]), joint_coord_adr=iarr(topo["joint_coord_adr"]),
         joint_drive=iarr(topo["joint_drive"]),
-        names=dict(nodes=builders[0].node_names, joints=[j["name"] for j in builders[0].joints]),
+        names=dict(nodes=builders[0].node_names, joints=[j.name for j in builders[0].joints]),
         **arrays,
     )
     states = [b.initial_state_arrays() for b in builders]

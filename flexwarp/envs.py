@@ -41,7 +41,8 @@ import numpy as np
 import torch
 import warp as wp
 
-from flexwarp.builder import DRIVE_KINDS, Drive, SceneBuilder
+from flexwarp.builder import Drive, SceneBuilder
+from flexwarp.kernels.codes import DriveKind
 from flexwarp.errors import InputError
 from flexwarp.scenes import TWO_LINK_MODELS, TwoLinkSpec, rigid_tube_link
 from flexwarp.sections import Section
@@ -271,7 +272,7 @@ class ManipulatorEnv:
             if len(sb.node_pose) != nn or len(sb.joints) != m.n_joint:
                 raise InputError("scene.static_builder must have the nodes and joints of scene.builder")
             for i, (j, c) in self._coord_joint.items():
-                if sb.joints[j]["drive"] != DRIVE_KINDS["target"]:
+                if sb.joints[j].drive != DriveKind.TARGET:
                     raise InputError(f"scene.static_builder: joint {j} must be driven by Drive.target")
             q_zero = torch.zeros((1, self.njc), dtype=torch.float64, device=self.device)
             self._pose.copy_(self._static_poses(q_zero).expand_as(self._pose))

@@ -13,9 +13,6 @@ import warp as wp
 
 from flexwarp.kernels.lie import mat63d, mat66d, vec6d
 
-JOINT_TYPES = ("rigid", "revolute", "prismatic", "screw", "cylindrical", "planar", "spherical")
-INERTIA_MODES = ("lumped", "consistent")
-
 
 @dataclass
 class Model:

@@ -42,7 +42,7 @@ import numpy as np
 from flexwarp import se3np
 from flexwarp.builder import Drive, SceneBuilder, beam_frame
 from flexwarp.errors import InputError
-from flexwarp.model import INERTIA_MODES, JOINT_TYPES
+from flexwarp.kernels.codes import INERTIA_LABELS as INERTIA_MODES, JOINT_LABELS as JOINT_TYPES
 from flexwarp.sections import MATERIALS, Material, Section
 
 __all__ = ["RecordSpec", "SolverSpec", "RunResult", "load_scene", "run_scene", "save_checkpoint",
@@ -75,290 +75,15 @@ URDF_JOINT_KEYS = ("drive", "damping", "q_init")
 SECTION_FIELDS = {"tube": ("d_outer", "d_inner"), "circle": ("d",), "rectangle": ("width", "height"),
                   "user": ("stiffness", "mass")}
 MATERIAL_KEYS = ("E", "nu", "rho", "G")
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
 
-# ---------------------------------------------------------------------------------------------------------------
-# locations and messages
-# ---------------------------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Where:
-    """A field of the scene: table name, index of the table in its array (or None) and key path."""
 
-    table: str
-    index: int | None = None
-    keys: tuple = ()
+from flexwarp.io.locate import Context, Locator, Where, show as _show  # noqa: E402,F401
+from flexwarp.io.readers import (  # noqa: E402,F401
+    _array_of_tables, _bool, _check_keys, _inertia, _integer, _is_num, _matrix, _name, _number, _rotation, _string,
+    _table, _vector,
+)
 
-    def __truediv__(self, key) -> "Where":
-        return Where(self.table, self.index, self.keys + (key,))
-
-    def __str__(self):
-        s = self.table + (f"[{self.index}]" if self.index is not None else "")
-        for k in self.keys:
-            s += f"[{k}]" if isinstance(k, int) else ("." if s else "") + str(k)
-        return s
-
-
-def _show(value, limit=80) -> str:
-    if isinstance(value, float):
-        s = repr(value)
-    elif isinstance(value, np.ndarray):
-        s = repr(value.tolist())
-    else:
-        s = repr(value)
-    return s if len(s) <= limit else s[: limit - 3] + "..."
-
-
-def _bracket_delta(s: str) -> tuple[int, str | None]:
-    """Net [ { minus ] } outside strings and comments of one TOML line; also an unterminated multi-line string
-    delimiter if the line opens one."""
-    depth, i, n = 0, 0, len(s)
-    while i < n:
-        c = s[i]
-        if s.startswith('"""', i) or s.startswith("'''", i):
-            d = s[i : i + 3]
-            j = s.find(d, i + 3)
-            if j < 0:
-                return depth, d
-            i = j + 3
-            continue
-        if c in "\"'":
-            j = i + 1
-            while j < n and s[j] != c:
-                j += 2 if (c == '"' and s[j] == "\\") else 1
-            i = j + 1
-            continue
-        if c == "#":
-            break
-        if c in "[{":
-            depth += 1
-        elif c in "]}":
-            depth -= 1
-        i += 1
-    return depth, None
-
-
-_HEADER = re.compile(r"^\s*(\[\[|\[)\s*([^\[\]#=]+?)\s*(\]\]|\])\s*(#.*)?$")
-_KEY = re.compile(r"""^\s*((?:[A-Za-z0-9_\-]+|"[^"]*"|'[^']*')(?:\s*\.\s*(?:[A-Za-z0-9_\-]+|"[^"]*"|'[^']*'))*)\s*=""")
-
-
-def _norm_key(k: str) -> str:
-    return ".".join(p.strip().strip("\"'") for p in k.split("."))
-
-
-class Locator:
-    """Line numbers of table headers and keys in the TOML text (for messages; best effort)."""
-
-    def __init__(self, text: str | None):
-        self.keys: dict = {}
-        self.headers: dict = {}
-        if not text:
-            return
-        counts: dict = {}
-        table, index = "", None
-        depth, ml = 0, None
-        for n, line in enumerate(text.splitlines(), 1):
-            if ml is not None:
-                if ml in line:
-                    ml = None
-                continue
-            if depth > 0:
-                d, ml = _bracket_delta(line)
-                depth = max(0, depth + d)
-                continue
-            m = _HEADER.match(line)
-            if m and len(m.group(1)) == len(m.group(3)):
-                table = _norm_key(m.group(2))
-                if m.group(1) == "[[":
-                    index = counts.get(table, 0)
-                    counts[table] = index + 1
-                else:
-                    index = None
-                self.headers.setdefault((table, index), n)
-                continue
-            m = _KEY.match(line)
-            if m:
-                key = _norm_key(m.group(1))
-                self.keys.setdefault((table, index, key), n)
-                d, ml = _bracket_delta(line[m.end():])
-                depth = max(0, d)
-
-    def line(self, where: Where) -> int | None:
-        keys = [str(k) for k in where.keys if not isinstance(k, int)]
-        for cut in range(len(keys), 0, -1):
-            n = self.keys.get((where.table, where.index, ".".join(keys[:cut])))
-            if n:
-                return n
-        # a key of a nested table ("initial.velocity" items, "scene" table entries given as dotted keys)
-        if where.table and "." in where.table and where.index is None:
-            head, tail = where.table.rsplit(".", 1)
-            n = self.keys.get((head, None, ".".join([tail] + keys))) or self.keys.get((head, None, tail))
-            if n:
-                return n
-        if where.table == "" and keys:
-            n = self.headers.get((keys[0], None))
-            if n:
-                return n
-        return self.headers.get((where.table, where.index))
-
-
-class Context:
-    """Source label and locator: builds the InputError messages."""
-
-    def __init__(self, label: str = "<scene>", text: str | None = None):
-        self.label = label
-        self.loc = Locator(text)
-
-    def prefix(self, where: Where | None) -> str:
-        n = self.loc.line(where) if where is not None else None
-        return f"{self.label}:{n}: " if n else f"{self.label}: "
-
-    def fail(self, where: Where | None, message: str) -> InputError:
-        return InputError(f"{self.prefix(where)}{str(where) + ': ' if where is not None and str(where) else ''}{message}")
-
-    def expected(self, where: Where, what: str, value) -> InputError:
-        return self.fail(where, f"expected {what}, got {_show(value)}")
-
-    def wrap(self, where: Where, fn, *args, **kw):
-        """Calls a builder function, prefixing the location to the InputError it raises."""
-        try:
-            return fn(*args, **kw)
-        except InputError as e:
-            raise self.fail(where, str(e)) from None
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# typed field readers
-# ---------------------------------------------------------------------------------------------------------------
-def _table(ctx, where, value, what="a table"):
-    if not isinstance(value, dict):
-        raise ctx.expected(where, what, value)
-    return value
-
-
-def _check_keys(ctx, where, d, allowed, required=()):
-    for k in d:
-        if k not in allowed:
-            close = difflib.get_close_matches(str(k), allowed, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ctx.fail(where / k, f"unknown key {k!r}{hint}; expected one of: {', '.join(allowed)}")
-    for k in required:
-        if k not in d:
-            raise ctx.fail(where, f"missing required key {k!r}")
-
-
-def _is_num(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _number(ctx, where, v, *, positive=False, nonneg=False, unit=""):
-    u = f" [{unit}]" if unit else ""
-    if not _is_num(v):
-        raise ctx.expected(where, f"a number{u}", v)
-    if not math.isfinite(v):
-        raise ctx.expected(where, f"a finite number{u}", v)
-    if positive and not v > 0:
-        raise ctx.expected(where, f"a positive number{u}", v)
-    if nonneg and not v >= 0:
-        raise ctx.expected(where, f"a number >= 0{u}", v)
-    return float(v)
-
-
-def _integer(ctx, where, v, lo=None, hi=None):
-    if not isinstance(v, int) or isinstance(v, bool):
-        raise ctx.expected(where, "an integer", v)
-    if (lo is not None and v < lo) or (hi is not None and v > hi):
-        rng = f">= {lo}" if hi is None else f"in {lo}..{hi}"
-        raise ctx.expected(where, f"an integer {rng}", v)
-    return v
-
-
-def _string(ctx, where, v, choices=None):
-    if not isinstance(v, str):
-        raise ctx.expected(where, "a string" if choices is None else f"one of {list(choices)}", v)
-    if choices is not None and v not in choices:
-        raise ctx.expected(where, f"one of {list(choices)}", v)
-    return v
-
-
-def _bool(ctx, where, v):
-    if not isinstance(v, bool):
-        raise ctx.expected(where, "true or false", v)
-    return v
-
-
-def _vector(ctx, where, v, n=3, unit="", nonzero=False):
-    u = f" [{unit}]" if unit else ""
-    if not (isinstance(v, list) and len(v) == n and all(_is_num(x) for x in v)):
-        raise ctx.expected(where, f"a list of {n} numbers{u}", v)
-    a = np.array(v, dtype=np.float64)
-    if not np.all(np.isfinite(a)):
-        raise ctx.expected(where, f"{n} finite numbers{u}", v)
-    if nonzero and np.linalg.norm(a) < 1e-12:
-        raise ctx.expected(where, f"a non-zero {n}-vector{u}", v)
-    return a
-
-
-def _matrix(ctx, where, v, n, what):
-    if not (isinstance(v, list) and len(v) == n and all(isinstance(r, list) and len(r) == n and
-                                                        all(_is_num(x) for x in r) for r in v)):
-        raise ctx.expected(where, what, v)
-    a = np.array(v, dtype=np.float64)
-    if not np.all(np.isfinite(a)):
-        raise ctx.expected(where, what + " of finite numbers", v)
-    return a
-
-
-def _rotation(ctx, where, v):
-    """Rotation vector [rad] (3 numbers) or a 3x3 rotation matrix (rows)."""
-    if isinstance(v, list) and len(v) == 3 and all(isinstance(r, list) for r in v):
-        r = _matrix(ctx, where, v, 3, "a 3x3 rotation matrix (3 rows of 3 numbers) or a rotation vector [rad]")
-        if np.abs(r @ r.T - np.eye(3)).max() > 1e-6 or np.linalg.det(r) < 0:
-            raise ctx.expected(where, "an orthonormal 3x3 matrix with determinant +1", v)
-        u, _, vt = np.linalg.svd(r)
-        return u @ vt
-    return se3np.so3_exp(_vector(ctx, where, v, 3, "rad (rotation vector), or a 3x3 matrix"))
-
-
-def _inertia(ctx, where, v, positive):
-    """3 principal moments or a symmetric 3x3 matrix [kg m^2]."""
-    what = "3 principal moments or a symmetric 3x3 matrix [kg m^2]"
-    if isinstance(v, list) and len(v) == 3 and all(isinstance(r, list) for r in v):
-        j = _matrix(ctx, where, v, 3, what)
-        if np.abs(j - j.T).max() > 1e-9 * max(1.0, np.abs(j).max()):
-            raise ctx.expected(where, "a symmetric 3x3 matrix [kg m^2]", v)
-    else:
-        if not (isinstance(v, list) and len(v) == 3 and all(_is_num(x) for x in v)):
-            raise ctx.expected(where, what, v)
-        j = np.diag(np.array(v, dtype=np.float64))
-        if not np.all(np.isfinite(j)):
-            raise ctx.expected(where, what + " (finite)", v)
-    ev = np.linalg.eigvalsh(0.5 * (j + j.T))
-    if positive and ev.min() <= 0:
-        raise ctx.expected(where, "positive principal moments of inertia [kg m^2] (a body needs rotational inertia)", v)
-    if ev.min() < -1e-12 * max(1.0, ev.max()):
-        raise ctx.expected(where, "non-negative principal moments of inertia [kg m^2]", v)
-    return j
-
-
-def _name(ctx, where, v):
-    if not (isinstance(v, str) and _NAME.match(v)):
-        raise ctx.expected(where, "a name of letters, digits, '_' or '-' starting with a letter (no dots)", v)
-    if v == "ground":
-        raise ctx.expected(where, "a name other than the reserved 'ground'", v)
-    return v
-
-
-def _array_of_tables(ctx, data, key):
-    v = data.get(key, [])
-    if isinstance(v, dict):
-        raise ctx.expected(Where(key), f"an array of tables [[{key}]]", "a single table")
-    if not isinstance(v, list):
-        raise ctx.expected(Where(key), f"an array of tables [[{key}]]", v)
-    for i, item in enumerate(v):
-        if not isinstance(item, dict):
-            raise ctx.expected(Where(key, i), "a table", item)
-    return v
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -757,7 +482,7 @@ def load_scene(path_or_text, base_dir=None, check=True):
         s_node = a0 if shared(a0, poses[0]) else None
         e_node = a1 if shared(a1, poses[-1]) else None
         if ne == 1 and s_node is not None and e_node is not None and any(
-                set(e["nodes"]) == {s_node, e_node} for e in b.elements):
+                set(e.nodes) == {s_node, e_node} for e in b.elements):
             raise ctx.fail(w, "duplicates an existing beam element between the same two nodes")
         beam = ctx.wrap(w, b.add_beam_from_poses, poses, sec, mat, s_node, e_node, name)
         define(w, name, ("beam", beam))
@@ -782,7 +507,7 @@ def load_scene(path_or_text, base_dir=None, check=True):
         ctx.wrap(w, b.add_mass, node, m, j, off)
 
     # ---- joints ----
-    joint_names = {j["name"] for j in b.joints}
+    joint_names = {j.name for j in b.joints}
     for i, it in enumerate(_array_of_tables(ctx, data, "joint")):
         w = Where("joint", i)
         _check_keys(ctx, w, it, JOINT_KEYS, ("type", "parent", "child"))
@@ -820,9 +545,9 @@ def load_scene(path_or_text, base_dir=None, check=True):
         jid = ctx.wrap(w, b.add_joint, kind, parent, child, position=pos, axis=axis, pitch=pitch, drive=drive,
                        damping=damping, q_init=q_init, name=name)
         if not np.isscalar(damping):  # per-coordinate damping
-            b.joints[jid]["damping"][:k] = damping
+            b.joints[jid].damping[:k] = damping
         if qdot is not None:
-            b.joints[jid]["qd0"][:k] = qdot
+            b.joints[jid].qd0[:k] = qdot
         joint_label.append(f"{w} {name!r}")
         attached.update([child] + ([parent] if parent is not None else []))
 
@@ -934,9 +659,9 @@ def _check_grounded(ctx, b, refs, owner_where, free_nodes):
         parent[find(x)] = find(y)
 
     for e in b.elements:
-        union(*e["nodes"])
+        union(*e.nodes)
     for j in b.joints:
-        union(nn if j["parent"] < 0 else j["parent"], j["child"])
+        union(nn if j.parent < 0 else j.parent, j.child)
     held = {find(nn)} | {find(n) for n in free_nodes}
     for nm, r in refs.items():
         nodes = [r[1]] if r[0] in ("body", "node") else (r[1].nodes if r[0] == "beam" else [])
@@ -962,8 +687,8 @@ def constraint_jacobian(builder, reduced=False):
     nn, njc, nj = model.n_node, model.n_jcoord, model.n_joint
     cpl_row = ws.cpl_row.numpy()  # (nn, nz, 1, 6): row k of B_node for border row njc + 6 j + k
     border = ws.border.numpy()  # (nz, nz, 1)
-    jp = [j["parent"] for j in builder.joints]
-    jc = [j["child"] for j in builder.joints]
+    jp = [j.parent for j in builder.joints]
+    jc = [j.child for j in builder.joints]
     used = sorted({n for n in jp + jc if n >= 0}) if reduced else list(range(nn))
     slot = {n: i for i, n in enumerate(used)}
     bmat = np.zeros((6 * nj, 6 * len(used) + njc))
@@ -1000,7 +725,7 @@ def check_constraints(builder, ctx=None, rtol=1e-9):
     involved = []
     for j in range(nc // 6):
         if np.linalg.norm(null[6 * j : 6 * j + 6]) > 1e-6:
-            involved.append(labels[j] if j < len(labels) else f"joint {builder.joints[j]['name']!r}")
+            involved.append(labels[j] if j < len(labels) else f"joint {builder.joints[j].name!r}")
     ctx = ctx or Context()
     raise ctx.fail(None, f"over-constrained: the constraint Jacobian at the initial configuration has rank {rank} < "
                          f"{nc} rows ({nc - rank} redundant constraint(s)) among {', '.join(involved)}; expected "
@@ -1086,12 +811,12 @@ def _atomic_savez(path, data, what):
 def _drawing(builder) -> dict:
     nj = len(builder.joints)
     return dict(
-        elem_node=np.array([e["nodes"] for e in builder.elements], dtype=np.int64).reshape(-1, 2),
-        joint_parent=np.array([j["parent"] for j in builder.joints], dtype=np.int64),
-        joint_child=np.array([j["child"] for j in builder.joints], dtype=np.int64),
-        joint_frame_parent=np.array([j["ca"] for j in builder.joints]).reshape(nj, 4, 4),
-        joint_frame_child=np.array([j["cb"] for j in builder.joints]).reshape(nj, 4, 4),
-        joint_type=np.array([j["kind"] for j in builder.joints], dtype=str),
+        elem_node=np.array([e.nodes for e in builder.elements], dtype=np.int64).reshape(-1, 2),
+        joint_parent=np.array([j.parent for j in builder.joints], dtype=np.int64),
+        joint_child=np.array([j.child for j in builder.joints], dtype=np.int64),
+        joint_frame_parent=np.array([j.ca for j in builder.joints]).reshape(nj, 4, 4),
+        joint_frame_child=np.array([j.cb for j in builder.joints]).reshape(nj, 4, 4),
+        joint_type=np.array([j.kind for j in builder.joints], dtype=str),
         node_names=np.array(builder.node_names, dtype=str),
     )
 
@@ -1481,7 +1206,7 @@ def _run(argv):
     p.add_argument("--checkpoint-every", type=_pos_int, default=0, help="steps between checkpoints")
     p.add_argument("--resume", help="continue from a checkpoint (same scene, batch and solver settings)")
     a = p.parse_args(argv)
-    from flexwarp.cli import check_device
+    from flexwarp.cli.two_link import check_device
 
     check_device(a.device)
     scene = load_scene(a.scene)

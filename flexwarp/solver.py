@@ -15,7 +15,8 @@ import warp as wp
 from flexwarp.errors import InputError
 from flexwarp.kernels import assembly, blocks, integrator
 from flexwarp.kernels.lie import mat66d, vec6d
-from flexwarp.model import JOINT_TYPES, Model, State
+from flexwarp.kernels.codes import CHARTED_JOINTS, DriveKind
+from flexwarp.model import Model, State
 
 STATUS_NAMES = {0: "ok", 1: "newton did not converge", 2: "non-finite state", 3: "singular iteration matrix"}
 
@@ -269,8 +270,8 @@ class GeneralizedAlpha:
         self.use_graphs = options.use_graphs
         self._graph_state = None
         jt, jd = model.joint_type.numpy()[: model.n_joint], model.joint_drive.numpy()[: model.n_joint]
-        charted = (jt == JOINT_TYPES.index("spherical")) | (jt == JOINT_TYPES.index("planar"))
-        self._has_charts = bool(np.any(charted & (jd == 0)))  # joints whose coordinates are re-charted past pi
+        charted = np.isin(jt, [int(c) for c in CHARTED_JOINTS])
+        self._has_charts = bool(np.any(charted & (jd == DriveKind.PASSIVE)))  # joints whose coordinates are re-charted past pi
 
     def initialize(self, state: State):
         """Consistent initial accelerations and multipliers from [[M, B^T], [B, 0]] [vdot; lam] =

@@ -504,17 +504,17 @@ class SweepConfig:
 
 def drive_angle(kind: int, params, t: np.ndarray) -> np.ndarray:
     """Prescribed joint angle q(t) (NumPy mirror of kernels.assembly.drive_eval); params = (q0, amp, T or rate, phase)."""
-    from flexwarp.builder import DRIVE_KINDS
+    from flexwarp.kernels.codes import DriveKind
 
     q0, amp, tt, ph = (float(x) for x in params)
     t = np.asarray(t, dtype=np.float64)
-    if kind == DRIVE_KINDS["rest_to_rest"]:
+    if kind == DriveKind.REST_TO_REST:
         return np.where(t >= tt, q0 + amp, q0 + amp * (t / tt - np.sin(2 * math.pi * t / tt) / (2 * math.pi)))
-    if kind == DRIVE_KINDS["constant_velocity"]:
+    if kind == DriveKind.CONSTANT_VELOCITY:
         return q0 + tt * t
-    if kind == DRIVE_KINDS["sine"]:
+    if kind == DriveKind.SINE:
         return q0 + amp * np.sin(tt * t + ph)
-    if kind == DRIVE_KINDS["spinup"]:
+    if kind == DriveKind.SPINUP:
         c, w = tt / (2 * math.pi), 2 * math.pi / tt
         return np.where(t <= tt, q0 + amp / tt * (0.5 * t * t + c * c * (np.cos(w * t) - 1)), q0 + amp * (t - 0.5 * tt))
     raise InputError(f"joint-1 drive kind {kind} has no closed-form angle")
@@ -549,7 +549,8 @@ def series_metrics(t, tip, rigid, torque, settle_fraction=0.1, settle_about="zer
 def _static_initialize(specs, state, device):
     """Static equilibrium under gravity with the elbow held at its initial angle (with vertical joint axes the
     elbow needs no torque, so this is the true equilibrium; a passive elbow would make statics singular)."""
-    from flexwarp.builder import DRIVE_KINDS, finalize_batch
+    from flexwarp.builder import finalize_batch
+    from flexwarp.kernels.codes import DriveKind
     from flexwarp.scenes import two_link
     from flexwarp.solver import solve_static
 
@@ -557,8 +558,8 @@ def _static_initialize(specs, state, device):
     for s in specs:
         b, hd = two_link(s)
         j = b.joints[hd.joint2]
-        j["drive"] = DRIVE_KINDS["rest_to_rest"]
-        j["drive_params"] = np.array([[j["q0"][0], 0.0, 1.0, 0.0], [0, 0, 0, 0], [0, 0, 0, 0]], dtype=np.float64)
+        j.drive = DriveKind.REST_TO_REST
+        j.drive_params = np.array([[j.q0[0], 0.0, 1.0, 0.0], [0, 0, 0, 0], [0, 0, 0, 0]], dtype=np.float64)
         builders.append(b)
     ms, ss = finalize_batch(builders, device=device)
     solve_static(ms, ss, load_steps=2)
@@ -651,7 +652,7 @@ def simulate_chunk(config: SweepConfig, sample_ids, values, device="cpu", chunk_
     rows = []
     for i, (sid, s, b) in enumerate(zip(sample_ids, specs, builders)):
         j1 = b.joints[hd.joint1]
-        th1 = drive_angle(j1["drive"], j1["drive_params"][0], t)
+        th1 = drive_angle(j1.drive, j1.drive_params[0], t)
         th12 = th1 + elbow[:, i]
         rigid = np.stack([s.length1 * np.cos(th1) + s.length2 * np.cos(th12),
                           s.length1 * np.sin(th1) + s.length2 * np.sin(th12), np.zeros_like(t)], axis=1)

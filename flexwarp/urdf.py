@@ -117,7 +117,8 @@ class _Doc:
 def _as_material(v, where):
     if v is None or isinstance(v, Material):
         return v
-    from flexwarp.scenefile import Context, Where, parse_material
+    from flexwarp.io.locate import Context, Where
+    from flexwarp.scenefile import parse_material
 
     return parse_material(Context("load_urdf"), Where(where), v)
 
@@ -125,7 +126,8 @@ def _as_material(v, where):
 def _as_section(v, mat, where):
     if isinstance(v, Section):
         return v
-    from flexwarp.scenefile import Context, Where, parse_section
+    from flexwarp.io.locate import Context, Where
+    from flexwarp.scenefile import parse_section
 
     return parse_section(Context("load_urdf"), Where(where), v, mat.nu if mat is not None else 0.3)
 

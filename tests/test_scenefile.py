@@ -466,7 +466,7 @@ def test_cli_checkpoint_resume_matches_full_run(tmp_path, capsys):
 def test_cli_errors_are_one_line(tmp_path, capsys, argv, expect):
     assert cli.main(argv) == 2
     err = capsys.readouterr().err
-    assert err.startswith("flexwarp: error: ") and expect in err and err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(f"flexwarp {argv[0]}: error: ") and expect in err and err.count("\n") == 1 and "Traceback" not in err
 
 
 def test_cli_bad_scene_file_names_line(tmp_path, capsys):
@@ -500,8 +500,8 @@ def test_start_at_shares_a_collinear_node_and_welds_otherwise():
     assert beams["link2"][1].first == beams["link1"][1].last and len(b.joints) == 1  # one straight beam of 4 elements
     bent = text.replace('start_at = "link1.end"\nend = [3.0, 0.0, 0.0]', 'start_at = "link1.end"\nend = [1.5, 1.5, 0.0]')
     b2, rec, sol = load_scene(bent)
-    assert sorted(j["kind"] for j in b2.joints) == ["revolute", "rigid"]  # an L-shaped arm: welded corner
-    weld = next(i for i, j in enumerate(b2.joints) if j["kind"] == "rigid")
+    assert sorted(j.kind for j in b2.joints) == ["revolute", "rigid"]  # an L-shaped arm: welded corner
+    weld = next(i for i, j in enumerate(b2.joints) if j.kind == "rigid")
     assert b2.scene_info.joint_where[weld].startswith("beam[1].start_at")
     res = run_scene((b2, rec, sol), t_end=0.05)
     assert res.status[0] == 0
@@ -545,14 +545,14 @@ def test_urdf_origins_axes_and_inertial_frames(tmp_path):
     arm, tip = info["refs"]["arm"][1], info["refs"]["tip"][1]
     rx = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]])
     np.testing.assert_allclose(b.node_pose[arm][:3, 3], [0, 0, 1] + rx @ [0, 0, -0.5], atol=1e-15)
-    np.testing.assert_allclose(b.joints[0]["ca"][:3, 2], [0, -1, 0], atol=1e-15)  # world axis R_x(90) z
-    assert b.joints[0]["damping"][0] == 0.3 and b.joints[1]["kind"] == "prismatic"
+    np.testing.assert_allclose(b.joints[0].ca[:3, 2], [0, -1, 0], atol=1e-15)  # world axis R_x(90) z
+    assert b.joints[0].damping[0] == 0.3 and b.joints[1].kind == "prismatic"
     np.testing.assert_allclose(b.node_pose[tip][:3, 3], [0, 0, 1] + rx @ [0.1, 0, -1], atol=1e-15)
     b2, info2 = load_urdf(p, flexible={"arm": {"section": {"type": "circle", "d": 0.02}, "material": "steel",
                                                "elements": 2}})
     beam = info2["refs"]["arm"][1]
     np.testing.assert_allclose(b2.node_pose[beam.last][:3, 3], [0, 0, 1] + rx @ [0, 0, -1], atol=1e-15)
-    assert b2.joints[1]["parent"] == beam.last
+    assert b2.joints[1].parent == beam.last
     with pytest.raises(InputError, match=r"flexible\.arm\.section\.d: expected a positive number \[m\], got -0.02"):
         load_urdf(p, flexible={"arm": {"section": {"type": "circle", "d": -0.02}, "material": "steel", "elements": 2}})
 

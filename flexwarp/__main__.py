@@ -1,0 +1,6 @@
+"""python -m flexwarp: the command line."""
+import sys
+
+from flexwarp.cli import main
+
+sys.exit(main())

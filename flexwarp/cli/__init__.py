@@ -1,0 +1,85 @@
+"""The `flexwarp` command line: one tree of sub-commands, one exit-code table.
+
+Each command lives in its own module of this package and defines NAME, HELP, `add_arguments(parser)` and
+`run(args) -> int`; optionally `interrupted(args) -> str` (what to type to resume). This module parses, dispatches
+and turns errors into exit codes:
+
+| code | meaning |
+|---|---|
+| 0 | ok |
+| 1 | internal error (a bug: one line here, the traceback with FLEXWARP_DEBUG=1) |
+| 2 | bad input (file, field and value named in one line) |
+| 3 | the run finished but at least one instance failed (the others ran on) |
+| 130 | interrupted (Ctrl-C); finished work is kept and the message says how to resume |
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+from flexwarp.errors import InputError
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+COMMAND_MODULES = ("two_link", "run", "plot", "sweep", "advise")
+"""Modules of flexwarp.cli, one per command, in the order of `flexwarp --help`."""
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Shows every option's default and keeps the descriptions' line breaks."""
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("flexwarp")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="flexwarp", description="Batched flexible-manipulator simulation on Warp. "
+                                "Exit codes: 0 ok, 1 internal error, 2 bad input, 3 an instance failed, 130 interrupted.",
+                                formatter_class=HelpFormatter)
+    p.add_argument("--version", action="version", version=f"flexwarp {_version()}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        mod = importlib.import_module(f"flexwarp.cli.{name}")
+        sp = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
+                            formatter_class=HelpFormatter, add_help=not getattr(mod, "PASSTHROUGH", False))
+        mod.add_arguments(sp)
+        sp.set_defaults(_command=mod)
+    return p
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    mod = args._command
+    if getattr(mod, "PASSTHROUGH", False):
+        args.passthrough = extra
+    elif extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    try:
+        from flexwarp.runtime import init_warp
+
+        init_warp()
+        return int(mod.run(args))
+    except InputError as e:
+        print(f"flexwarp {mod.NAME}: error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        hint = mod.interrupted(args) if hasattr(mod, "interrupted") else ""
+        print(f"\nflexwarp {mod.NAME}: interrupted{'; ' + hint if hint else ''}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as e:  # noqa: BLE001 - the one place that turns a bug into exit code 1
+        if os.environ.get("FLEXWARP_DEBUG"):
+            raise
+        where = f" ({type(e).__name__})"
+        print(f"flexwarp {mod.NAME}: internal error{where}: {e}; run with FLEXWARP_DEBUG=1 for the traceback",
+              file=sys.stderr)
+        return EXIT_INTERNAL

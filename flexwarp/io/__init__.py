@@ -1,0 +1,1 @@
+"""Input and output at the edge: scene files, URDF, USD, run files, atomic writes, provenance."""
