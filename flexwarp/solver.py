@@ -13,6 +13,7 @@ import numpy as np
 import warp as wp
 
 from flexwarp.errors import InputError
+from flexwarp.io.schema import REQUIRED, Field, check_fields
 from flexwarp.kernels import assembly, blocks, integrator
 from flexwarp.kernels.lie import mat66d, vec6d
 from flexwarp.kernels.codes import CHARTED_JOINTS, DriveKind
@@ -31,12 +32,23 @@ def alpha_coefficients(rho_inf: float):
     return am, af, gamma, beta
 
 
+SOLVER_FIELDS = (
+    Field("dt", "float", "s", REQUIRED, low=0.0, low_open=True, high=1e3, doc="time step h"),
+    Field("rho_inf", "float", "-", 0.5, low=0.0, high=1.0, doc="spectral radius at infinite frequency (numerical damping)"),
+    Field("max_iter", "int", "-", 25, low=1, high=1000, doc="Newton iterations per step before an instance fails"),
+    Field("atol", "float", "m, rad", 1e-10, low=0.0, low_open=True, doc="absolute increment tolerance"),
+    Field("rtol", "float", "-", 1e-8, low=0.0, doc="relative increment tolerance"),
+    Field("scaled", "bool", "", True, doc="Bottasso scaling of the iteration matrix (Sec. 4.3)"),
+    Field("linear_solver", "choice", "", "auto", choices=("auto", "structured", "dense"),
+          doc="structured elimination (auto: unless beam elements form a cycle) or the dense LU reference"),
+    Field("use_graphs", "bool", "", True, doc="replay the step from captured graphs after the first one"),
+)
+"""SolverOptions' fields, declared once: scene files ([solver]) and sweep configs read the same declarations."""
+
+
 @dataclass
 class SolverOptions:
-    """dt: step [s]; rho_inf: spectral radius at infinity in [0, 1]; max_iter: Newton cap per step;
-    atol [m, rad] / rtol [-]: weighted increment test; scaled: Bottasso scaling of the iteration matrix;
-    linear_solver: "auto" (structured elimination unless beam elements form a cycle), "structured" or "dense"
-    (reference LU); use_graphs: replay the step from captured graphs after the first one."""
+    """Options of the generalized-alpha solver; fields, units and bounds in SOLVER_FIELDS."""
 
     dt: float
     rho_inf: float = 0.5
@@ -48,14 +60,9 @@ class SolverOptions:
     use_graphs: bool = True
 
     def __post_init__(self):
-        if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
-            raise InputError(f"dt must be a positive finite number, got {self.dt!r}")
-        if not (0.0 <= self.rho_inf <= 1.0):
-            raise InputError(f"rho_inf must lie in [0, 1], got {self.rho_inf!r}")
-        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
-            raise InputError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
-        if self.linear_solver not in ("auto", "structured", "dense"):
-            raise InputError(f"linear_solver must be 'auto', 'structured' or 'dense', got {self.linear_solver!r}")
+        if isinstance(self.dt, np.floating):
+            self.dt = float(self.dt)
+        check_fields("SolverOptions", SOLVER_FIELDS, self)
 
 
 def elimination_plan(model: Model):
