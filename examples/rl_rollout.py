@@ -7,6 +7,7 @@
 
     python examples/rl_rollout.py                   # defaults: 128 envs, about 2 minutes on 2 CPU cores
     python examples/rl_rollout.py --num-envs 1024   # the batch size (about 9 minutes on 2 cores)
+    python examples/rl_rollout.py --quick           # toy size (8 envs, 1 element/link, 2 iterations): seconds
 
 Each environment step is `--substeps` solver steps of `--dt` seconds (defaults 2 x 0.02 s); the reward is
 minus the tip-target distance minus 5 x the tip deflection (the deflection includes the static sag under gravity).
@@ -47,7 +48,8 @@ class Policy(torch.nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, act_scale: torch.Tensor, hidden: int = 64):
         super().__init__()
         self.net = torch.nn.Sequential(torch.nn.Linear(obs_dim, hidden), torch.nn.Tanh(),
-                                       torch.nn.Linear(hidden, hidden), torch.nn.Tanh(), torch.nn.Linear(hidden, act_dim))
+                                       torch.nn.Linear(hidden, hidden), torch.nn.Tanh(),
+                                       torch.nn.Linear(hidden, act_dim))
         self.log_std = torch.nn.Parameter(torch.full((act_dim,), math.log(0.4)))
         self.register_buffer("act_scale", act_scale.float())
 
@@ -102,21 +104,39 @@ def train(env: TwoLinkEnv, iters: int, episode_steps: int, hold: int, lr: float,
     return history, steps, time.perf_counter() - t0
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--num-envs", type=int, default=128)
-    p.add_argument("--model", default="FF", choices=["RR", "RF", "FR", "FF"])
-    p.add_argument("--elements", type=int, default=2)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--dt", type=float, default=0.02)
-    p.add_argument("--substeps", type=int, default=2)
+# --quick: a toy size that runs in seconds on a CPU (the example's smoke test)
+QUICK = dict(num_envs=8, elements=1, rollout_steps=10, episode_steps=10, iters=2, hold=5)
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    pass
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=_HelpFormatter)
+    p.add_argument("--num-envs", type=int, default=128, help="environments stepped as one batch")
+    p.add_argument("--model", default="FF", choices=["RR", "RF", "FR", "FF"], help="rigid (R) / flexible (F) links")
+    p.add_argument("--elements", type=int, default=2, help="beam elements per flexible link")
+    p.add_argument("--device", default="cpu", help="Warp device (cpu, cuda:0)")
+    p.add_argument("--dt", type=float, default=0.02, help="solver step [s]")
+    p.add_argument("--substeps", type=int, default=2, help="solver steps per env step")
     p.add_argument("--rollout-steps", type=int, default=60, help="env steps of the scripted rollout")
     p.add_argument("--episode-steps", type=int, default=40, help="env steps per training episode")
     p.add_argument("--iters", type=int, default=25, help="policy-gradient iterations")
-    p.add_argument("--lr", type=float, default=2e-2)
+    p.add_argument("--lr", type=float, default=2e-2, help="Adam learning rate")
     p.add_argument("--hold", type=int, default=10, help="env steps each sampled action is held")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the envs and of the policy")
+    p.add_argument("--quick", action="store_true",
+                   help="toy size: " + ", ".join(f"--{k.replace('_', '-')} {v}" for k, v in QUICK.items()))
     args = p.parse_args(argv)
+    if args.quick:
+        for key, value in QUICK.items():
+            setattr(args, key, value)
+    return args
+
+
+def main(argv=None):
+    args = parse_args(argv)
 
     l1 = l2 = 1.5
     common = dict(model=args.model, elements=args.elements, device=args.device, control="position", dt=args.dt,
@@ -129,9 +149,9 @@ def main(argv=None):
     print("scripted policy (rigid-arm inverse kinematics):")
     wall, info, rew = scripted_rollout(env, args.rollout_steps, l1, l2)
     n = args.num_envs * args.rollout_steps
-    print(f"  {n} env steps in {wall:.2f} s: {n / wall:.1f} env-steps/s, {n * args.substeps / wall:.1f} solver steps/s; "
-          f"final distance {info['distance'].mean():.3f} m, mean deflection {info['deflection'].mean():.4f} m, "
-          f"failures {int(info['_failure'].sum())}")
+    print(f"  {n} env steps in {wall:.2f} s: {n / wall:.1f} env-steps/s, "
+          f"{n * args.substeps / wall:.1f} solver steps/s; final distance {info['distance'].mean():.3f} m, "
+          f"mean deflection {info['deflection'].mean():.4f} m, failures {int(info['_failure'].sum())}")
 
     print(f"REINFORCE, {args.iters} iterations of {args.episode_steps}-step episodes:")
     env = TwoLinkEnv(args.num_envs, max_episode_steps=args.episode_steps, **common)
