@@ -545,7 +545,7 @@ def main(argv=None):
     import warp as wp
 
     wp.init()
-    from flexwarp.advise import device_name, git_commit
+    from flexwarp.provenance import device_name, git_commit
     from validation_report import spinup_exact
 
     t_start = time.perf_counter()

@@ -275,7 +275,7 @@ def _xyz(p):
 def report(echo=print) -> str:
     import warp as wp
 
-    from flexwarp.advise import git_commit
+    from flexwarp.provenance import git_commit
 
     t0 = time.perf_counter()
     lines = ["# Validation against published cases", "",

@@ -9,7 +9,7 @@ and turns errors into exit codes:
 | 0 | ok |
 | 1 | internal error (a bug: one line here, the traceback with FLEXWARP_DEBUG=1) |
 | 2 | bad input (file, field and value named in one line) |
-| 3 | the run finished but at least one instance failed (the others ran on) |
+| 3 | finished short of the goal: an instance failed (the others ran on), or no `advise` candidate meets the tolerance |
 | 130 | interrupted (Ctrl-C); finished work is kept and the message says how to resume |
 """
 from __future__ import annotations
@@ -28,7 +28,36 @@ COMMAND_MODULES = ("two_link", "run", "plot", "sweep", "advise")
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Shows every option's default and keeps the descriptions' line breaks."""
+    """Shows every option's default and keeps the descriptions' line breaks. An option whose default is None says
+    in its own help text what happens without it ("default: not written")."""
+
+    def _get_help_string(self, action):
+        if action.default is None:
+            return action.help
+        return super()._get_help_string(action)
+
+
+class UsageError(Exception):
+    """A command line argparse rejects; reported as one line with exit code 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse that raises UsageError instead of printing the usage and exiting (main reports it in one line)."""
+
+    def error(self, message):
+        raise UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
+
+
+def check_device(name: str) -> str:
+    """Returns the device name, or raises InputError naming the devices this machine has."""
+    import warp as wp
+
+    try:
+        wp.get_device(name)
+    except (ValueError, RuntimeError):
+        have = ", ".join(d.alias for d in wp.get_devices())
+        raise InputError(f"--device {name!r} is not available on this machine (devices: {have})") from None
+    return name
 
 
 def _version() -> str:
@@ -41,9 +70,9 @@ def _version() -> str:
 
 
 def build_parser():
-    p = argparse.ArgumentParser(prog="flexwarp", description="Batched flexible-manipulator simulation on Warp. "
-                                "Exit codes: 0 ok, 1 internal error, 2 bad input, 3 an instance failed, 130 interrupted.",
-                                formatter_class=HelpFormatter)
+    p = Parser(prog="flexwarp", description="Batched flexible-manipulator simulation on Warp. Exit codes: 0 ok, "
+               "1 internal error, 2 bad input, 3 an instance failed or nothing met the tolerance, 130 interrupted.",
+               formatter_class=HelpFormatter)
     p.add_argument("--version", action="version", version=f"flexwarp {_version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
@@ -55,8 +84,8 @@ def build_parser():
     return p
 
 
-def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
+def parse(argv):
+    """(command module, args) of a command line; raises UsageError, or SystemExit for --help and --version."""
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     mod = args._command
@@ -64,6 +93,18 @@ def main(argv=None) -> int:
         args.passthrough = extra
     elif extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    return mod, args
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        mod, args = parse(argv)
+    except UsageError as e:
+        print(e, file=sys.stderr)
+        return EXIT_INPUT
+    except SystemExit as e:  # --help, --version
+        return e.code if isinstance(e.code, int) else EXIT_OK
     try:
         from flexwarp.runtime import init_warp
 

@@ -1,4 +1,5 @@
-"""Built-in scenes: the seed paper's two-link manipulator (formulation Sec. 7) and small test mechanisms."""
+"""The seed paper's two-link manipulator (formulation Sec. 7): links rigid (R) or flexible (F), joint 1 driven,
+joint 2 passive, both about z."""
 from __future__ import annotations
 
 import math
@@ -8,9 +9,10 @@ import numpy as np
 
 from flexwarp.builder import Drive, SceneBuilder
 from flexwarp.errors import InputError
+from flexwarp.labels import LINK_KINDS
 from flexwarp.sections import ALUMINIUM_6061, Material, Section
 
-TWO_LINK_MODELS = ("RR", "RF", "FR", "FF")
+TWO_LINK_MODELS = LINK_KINDS
 
 
 @dataclass
@@ -36,6 +38,8 @@ class TwoLinkSpec:
 
 @dataclass
 class TwoLinkHandles:
+    """What a two-link builder made: the links (Beam handles or body node indices), the tip and the joints."""
+
     link1: object
     link2: object
     tip_node: int
@@ -45,6 +49,7 @@ class TwoLinkHandles:
 
 
 def rigid_tube_link(b: SceneBuilder, start_x, length, section: Section, mat: Material, name):
+    """Rigid body of a straight tube along +x from start_x [m]: its mass and inertia about its centre."""
     m = mat.rho * section.A * length
     rsq = 2 * (section.I2 + section.I3) / section.A  # r_e^2 + r_i^2 for a tube
     jxx = m * rsq / 2

@@ -1,0 +1,12 @@
+"""Built-in scenes. The seed paper's two-link manipulator (formulation Sec. 7) lives in `two_link_arm` (not
+`two_link`: that name is the builder function this package exports)."""
+from flexwarp.scenes.two_link_arm import (
+    TWO_LINK_MODELS,
+    TwoLinkHandles,
+    TwoLinkSpec,
+    rigid_tube_link,
+    tip_positions,
+    two_link,
+)
+
+__all__ = ["TWO_LINK_MODELS", "TwoLinkHandles", "TwoLinkSpec", "rigid_tube_link", "tip_positions", "two_link"]
