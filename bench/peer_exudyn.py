@@ -1,4 +1,4 @@
-"""Peer benchmark: the two-link FF10 arm (formulation Sec. 7) in Exudyn against flexwarp's twolink.run.
+"""Peer benchmark: the two-link FF10 arm (formulation Sec. 7) in Exudyn against flexwarp's two_link.run.
 
 Exudyn model (same data as flexwarp's scene): two links of 1.5 m along +x, 10 ObjectBeamGeometricallyExact
 elements each on NodeRigidBodyEP nodes (Euler parameters; peers.md: Lie-group nodes stall Exudyn's implicit
@@ -11,17 +11,17 @@ rho_inf = 0.5, fixed step (adaptive step off), Exudyn's default modified Newton,
 
 Two mass models, each compared with the matching flexwarp one:
   lumped      Exudyn beam with zero inertia, plus an ObjectRigidBody on every node carrying (L_e/2) rho A and
-              (L_e/2) diag(rho J, rho I, rho I) per adjacent element  <->  twolink.run(inertia="lumped")
+              (L_e/2) diag(rho J, rho I, rho I) per adjacent element  <->  two_link.run(inertia="lumped")
   consistent  Exudyn's own beam inertia (Exudyn 1.13.6 assembles a consistent mass matrix from linear shape
-              functions, rho A L [1/3 1/6; 1/6 1/3])                <->  twolink.run(inertia="consistent")
+              functions, rho A L [1/3 1/6; 1/6 1/3])                <->  two_link.run(inertia="consistent")
 
 Timings: Exudyn per step for one instance (its AVX2 'fast' module, and the default module), Exudyn throughput
 with two processes in parallel (one instance each, started together by a barrier), flexwarp per step for one
 instance (TwoLinkResult.wall_s, steady state). Each timing is the best of --repeats; the 1-min load average is
 recorded next to it. Also a robustness probe at Exudyn relative Newton tolerance 1e-8 (flexwarp's rtol).
 
-    python bench/peer_exudyn.py                    # full grid, prints the table, appends it to bench/RESULTS.md
-    python bench/peer_exudyn.py --no-append --steps 1e-2 --t-end 1
+    python bench/peer_exudyn.py                    # full grid: prints the table, writes bench/out/peer_exudyn.md
+    python bench/peer_exudyn.py --steps 1e-2 --t-end 1 --record bench/RESULTS.md   # also append it there
 """
 from __future__ import annotations
 
@@ -30,30 +30,37 @@ import math
 import multiprocessing as mp
 import os
 import platform
-import subprocess
 import sys
 import time
 
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
+OUT = os.path.join(HERE, "out")
+# flexwarp is imported inside the functions of the main process only: the spawned Exudyn workers import this file
+ELEMENTS = 10  # per link; both links flexible
 HEADING = "### peer: Exudyn on the two-link FF10"
+
+
+def model_label() -> str:
+    from flexwarp.labels import format_label
+
+    return format_label("FF", ELEMENTS)
 
 
 # ---------------------------------------------------------------------------------------------------------------
 # model data (kept identical to flexwarp.scenes.TwoLinkSpec / flexwarp.sections.Section.tube)
-def arm_data(elements=10):
+def arm_data(elements=ELEMENTS):
     E, nu, rho = 68.9e9, 0.33, 2700.0
     de, di = 0.030, 0.027
     A = math.pi * (de**2 - di**2) / 4
-    I = math.pi * (de**4 - di**4) / 64
-    J = 2 * I
+    Ib = math.pi * (de**4 - di**4) / 64  # second moment of area
+    J = 2 * Ib
     G = E / (2 * (1 + nu))
     k = 2 * (1 + nu) / (4 + 3 * nu)
-    return dict(E=E, nu=nu, rho=rho, A=A, I=I, J=J, G=G, k=k, L1=1.5, L2=1.5, elements=elements, g=9.81,
-                stiffness=[E * A, k * G * A, k * G * A, G * J, E * I, E * I], rhoA=rho * A,
-                rot_inertia=[rho * J, rho * I, rho * I])
+    return dict(E=E, nu=nu, rho=rho, A=A, I=Ib, J=J, G=G, k=k, L1=1.5, L2=1.5, elements=elements, g=9.81,
+                stiffness=[E * A, k * G * A, k * G * A, G * J, E * Ib, E * Ib], rhoA=rho * A,
+                rot_inertia=[rho * J, rho * Ib, rho * Ib])
 
 
 def check_against_flexwarp(d):
@@ -73,9 +80,18 @@ def check_against_flexwarp(d):
 # ---------------------------------------------------------------------------------------------------------------
 # Exudyn side (runs in spawned worker processes: exudyn's module choice is fixed at its first import)
 def _exudyn_build(exu, cfg):
-    from exudyn.itemInterface import (GenericJoint, LoadForceVector, MarkerBodyRigid, MarkerNodePosition,
-                                      MarkerNodeRigid, NodeRigidBodyEP, ObjectBeamGeometricallyExact, ObjectGround,
-                                      ObjectRigidBody, SensorNode)
+    from exudyn.itemInterface import (
+        GenericJoint,
+        LoadForceVector,
+        MarkerBodyRigid,
+        MarkerNodePosition,
+        MarkerNodeRigid,
+        NodeRigidBodyEP,
+        ObjectBeamGeometricallyExact,
+        ObjectGround,
+        ObjectRigidBody,
+        SensorNode,
+    )
 
     d = cfg["data"]
     ne = d["elements"]
@@ -204,12 +220,12 @@ def exudyn_runs(cfg, processes=1):
 # ---------------------------------------------------------------------------------------------------------------
 # flexwarp side (main process)
 def flexwarp_runs(h, t_end, mass, repeats, rho_inf):
-    from flexwarp import twolink
+    from flexwarp.studies import two_link
 
     best = None
     for _ in range(repeats):
         load = os.getloadavg()[0]
-        res = twolink.run("FF", 10, dt=h, t_end=t_end, inertia=mass, rho_inf=rho_inf)
+        res = two_link.run(model_label(), dt=h, t_end=t_end, inertia=mass, rho_inf=rho_inf)
         if best is None or res.wall_s < best[0].wall_s:
             best = (res, load)
     return best
@@ -234,14 +250,6 @@ def cpu_model():
     except OSError:
         pass
     return platform.processor() or platform.machine()
-
-
-def git_commit():
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT,
-                              timeout=5).stdout.strip() or "unknown"
-    except Exception:
-        return "unknown"
 
 
 def best_run(runs):
@@ -280,7 +288,7 @@ def measure(cfg, args, fw_cache, default_module=True):
                 thr = val
     key = (h, t_end, mass)
     if key not in fw_cache:
-        print(f"[{tag}] flexwarp twolink.run(inertia={mass!r}) ...", flush=True)
+        print(f"[{tag}] flexwarp two_link.run({model_label()!r}, inertia={mass!r}) ...", flush=True)
         fw_cache[key] = flexwarp_runs(h, t_end, mass, cfg["repeats"], cfg["rho_inf"])
     fw, fw_load = fw_cache[key]
     n = int(round(t_end / h))
@@ -289,9 +297,11 @@ def measure(cfg, args, fw_cache, default_module=True):
                d1=tip_difference(fw.t, fw.tip[0], tip_ex, 1.0), dall=tip_difference(fw.t, fw.tip[0], tip_ex),
                zex=float(tip_ex[:, 3].min()), zfw=float(fw.tip[0, :, 2].min()), retry=False, tip_ex=tip_ex)
     if args.save:
+        from flexwarp.io.atomic import savez
+
         os.makedirs(args.save, exist_ok=True)
-        np.savez(os.path.join(args.save, f"twolink_FF10_{mass}_h{h:g}_T{t_end:.4g}_rtol{cfg['rtol']:g}.npz"),
-                 t_flexwarp=fw.t, tip_flexwarp=fw.tip[0], q_flexwarp=fw.q[0], tip_exudyn=tip_ex)
+        savez(os.path.join(args.save, f"twolink_{model_label()}_{mass}_h{h:g}_T{t_end:.4g}_rtol{cfg['rtol']:g}.npz"),
+              t_flexwarp=fw.t, tip_flexwarp=fw.tip[0], q_flexwarp=fw.q[0], tip_exudyn=tip_ex)
     print(format_row(row), flush=True)
     return row, fast["version"]
 
@@ -311,14 +321,20 @@ def main(argv=None):
     ap.add_argument("--no-default-module", action="store_true", help="skip timing Exudyn's default (checked) module")
     ap.add_argument("--no-throughput", action="store_true")
     ap.add_argument("--no-probe", action="store_true", help="skip the rtol = 1e-8 robustness probe")
-    ap.add_argument("--results", default=os.path.join(HERE, "RESULTS.md"))
+    ap.add_argument("--out", default=os.path.join(OUT, "peer_exudyn.md"),
+                    help="markdown file the table is written to (default bench/out/peer_exudyn.md)")
+    ap.add_argument("--record", default="", help="markdown file to append the table to as well (default: none)")
     ap.add_argument("--retry-rtol", type=float, default=1e-6,
                     help="when an Exudyn timed run fails, repeat that setting at this tolerance (0: no retry)")
     ap.add_argument("--save", default=None, help="folder for npz files of both tip trajectories")
-    ap.add_argument("--no-append", action="store_true")
     args = ap.parse_args(argv)
+    from flexwarp.io.atomic import check_writable, write_text
+    from flexwarp.runtime import init_warp
 
-    data = arm_data(10)
+    init_warp()
+    check_writable(args.out, "--out")
+
+    data = arm_data(ELEMENTS)
     check_against_flexwarp(data)
     base = dict(data=data, rho_inf=args.rho_inf, rtol=args.rtol, atol=args.atol,
                 modified_newton=not args.full_newton, linear_solver=args.linear_solver, repeats=args.repeats)
@@ -342,21 +358,24 @@ def main(argv=None):
     table = format_table(rows, probes, version, args)
     print()
     print(table)
-    if not args.no_append:
-        with open(args.results, "a") as f:
+    write_text(args.out, table)
+    print(f"wrote {args.out}")
+    if args.record:
+        with open(args.record, "a") as f:
             f.write("\n" + table)
-        print(f"appended to {args.results}")
+        print(f"appended to {args.record}")
     return rows
 
 
-HEADER = ("| h [s] | t_end [s] | mass | Exudyn rtol | Exudyn fast [us/step] (load) | Exudyn default module [us/step] (load) "
-          "| Exudyn Newton it / Jacobians / drive-UF calls per step | Exudyn 2 procs [inst-steps/s] (load) | flexwarp [us/step] (load) "
+HEADER = ("| h [s] | t_end [s] | mass | Exudyn rtol | Exudyn fast [us/step] (load) "
+          "| Exudyn default module [us/step] (load) | Exudyn Newton it / Jacobians / drive-UF calls per step "
+          "| Exudyn 2 procs [inst-steps/s] (load) | flexwarp [us/step] (load) "
           "| flexwarp Newton it/step | Exudyn/flexwarp time | max abs tip diff, t in [0,1] [mm] "
           "| max abs tip diff, whole run [mm] | min tip z Exudyn [m] | min tip z flexwarp [m] | status |")
 
 
 def format_row(r):
-    ex, n = r["ex"], int(round(r["t_end"] / r["h"]))
+    ex = r["ex"]
     ex_us = ex["wall"] / max(ex["steps_done"], 1) * 1e6
     dflt = (f"{r['dflt']['wall'] / max(r['dflt']['steps_done'], 1) * 1e6:.0f} ({r['dflt']['load']:.2f})"
             if r["dflt"] else "-")
@@ -396,9 +415,10 @@ def self_convergence(rows):
                 d_fw = tip_difference(ref["fw"].t, ref["fw"].tip[0], np.c_[r["fw"].t, r["fw"].tip[0]])
                 upto = min(r["tip_ex"][-1, 0], ref["tip_ex"][-1, 0])
                 cut = "" if (r["ex"]["ok"] and ref["ex"]["ok"]) else f" (up to t = {upto:.4g} s)"
-                retry = " (rtol " + "/".join(f"{x['rtol']:g}" for x in (r, ref)) + ")" if r["retry"] or ref["retry"] else ""
-                lines.append(f"{mass}, t_end = {t_end:.4g}: h = {h:g} vs {hmin:g}: Exudyn {d_ex * 1e3:.3g} mm{cut}{retry}, "
-                             f"flexwarp {d_fw * 1e3:.3g} mm")
+                retry = (" (rtol " + "/".join(f"{x['rtol']:g}" for x in (r, ref)) + ")"
+                         if r["retry"] or ref["retry"] else "")
+                lines.append(f"{mass}, t_end = {t_end:.4g}: h = {h:g} vs {hmin:g}: Exudyn {d_ex * 1e3:.3g} mm"
+                             f"{cut}{retry}, flexwarp {d_fw * 1e3:.3g} mm")
     if not lines:
         return ""
     return ("\nTime-step error of each code (max abs difference of its own tip trajectories between step sizes, "
@@ -406,19 +426,23 @@ def self_convergence(rows):
 
 
 def format_table(rows, probes, version, args):
+    from flexwarp.provenance import git_commit
+
+    model = model_label()
     sep = "|" + "|".join(["---"] * (HEADER.count("|") - 1)) + "|"
     head = (
         f"{HEADING}\n\n"
         f"Device {cpu_model()} ({os.cpu_count()} cores, shared), commit {git_commit()}, Exudyn {version}, "
         f"{time.strftime('%Y-%m-%d')}. Generated by `bench/peer_exudyn.py`.\n\n"
-        f"Settings: two-link FF10 (10 elements per link), drive q1 = t - sin t, joint 2 passive, gravity -9.81 z; "
+        f"Settings: two-link {model} ({ELEMENTS} elements per link), drive q1 = t - sin t, joint 2 passive, "
+        f"gravity -9.81 z; "
         f"one instance; generalized-alpha rho_inf = {args.rho_inf} in both codes, index 3, fixed step. Exudyn: "
         f"ObjectBeamGeometricallyExact on NodeRigidBodyEP nodes, GenericJoint drive via a Python offsetUserFunction, "
         f"{'full' if args.full_newton else 'modified (default)'} Newton, relative residual tolerance {args.rtol:g} "
         f"(rows marked retry: {args.retry_rtol:g}, run after a failure at {args.rtol:g}), "
         f"absolute {args.atol:g}, max 25 iterations, {args.linear_solver}, 1 thread; time = wall of "
         f"`mbs.SolveDynamic` / steps ('fast' = exudynCPPfast, the AVX2 module without range checks). flexwarp: "
-        f"`twolink.run('FF', 10, dt=h, t_end=T, inertia=mass)` on the Warp CPU backend, steady-state wall_s / steps, "
+        f"`two_link.run({model!r}, dt=h, t_end=T, inertia=mass)` on the Warp CPU backend, steady-state wall_s / steps, "
         f"weighted-increment Newton test atol 1e-10, rtol 1e-8, full Newton. Times are the best of {args.repeats}; "
         f"(load) = 1-min load average when that run started. mass 'lumped': Exudyn beams with zero inertia plus an "
         f"ObjectRigidBody per node with (L_e/2)(rho A, rho J, rho I, rho I) per adjacent element vs flexwarp's "
