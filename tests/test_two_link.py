@@ -10,8 +10,10 @@ from flexwarp.scenes import TwoLinkSpec
 from flexwarp.sections import Section
 from flexwarp.studies import two_link
 
+SPEC = TwoLinkSpec()
 
-def static_sag(model, spec=TwoLinkSpec()):
+
+def static_sag(model, spec=SPEC):
     """Euler-Bernoulli static tip sag of the straight arm under gravity (joint 2 transmits bending)."""
     sec = Section.tube(spec.d_outer, spec.d_inner)
     ei = spec.material.E * sec.I2
