@@ -1,7 +1,7 @@
 """Design sweep of the FF two-link arm: which tube keeps the tip sag under a bound at the lowest mass?
 
 Both links are aluminium tubes with a fixed wall thickness; the outer diameter and the tip payload are swept on a
-grid (flexwarp.sweep, sampler "grid"). Each arm starts at rest in static equilibrium under gravity
+grid (flexwarp.studies.sweep, sampler "grid"). Each arm starts at rest in static equilibrium under gravity
 (static_init) and makes a rest-to-rest quarter turn of joint 1; the tip sag is the peak |z| of the tip over the
 run (static sag plus the vertical vibration excited by the move). For every payload the answer is the lightest
 tube (smallest link mass = smallest diameter, the wall being fixed) whose peak sag stays under the bound.
@@ -42,18 +42,23 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="design_sweep_out", help="output directory")
     ap.add_argument("--chunk", type=int, default=None, help="samples per batch (default: one batch per 32)")
     ap.add_argument("--device", default=None, help="Warp device(s), e.g. cpu or cuda:0,cuda:1")
-    ap.add_argument("--quick", action="store_true", help="coarse grid, 2 elements per link (seconds)")
-    ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="toy size: coarse grid, 2 elements per link (seconds)")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
 
-    import warp as wp
+    from flexwarp.runtime import init_warp
 
-    wp.config.quiet = True
-    from flexwarp.sweep import run_sweep
+    init_warp()
+    from flexwarp.errors import InputError
+    from flexwarp.studies.sweep import run_sweep
 
     t0 = time.perf_counter()
-    res = run_sweep(config(args.quick, args.wall), args.out, resume=True, chunk=args.chunk, devices=args.device,
-                    quiet=args.quiet)
+    try:
+        res = run_sweep(config(args.quick, args.wall), args.out, resume=True, chunk=args.chunk, devices=args.device,
+                        quiet=args.quiet)
+    except InputError as e:
+        print(f"design_sweep: error: {e}", file=sys.stderr)
+        return 2
     elapsed = time.perf_counter() - t0
     rows = [r for r in res.rows if r["status"] == 0]
     bad = len(res.rows) - len(rows)
@@ -61,7 +66,8 @@ def main(argv=None) -> int:
     print(res.summary())
     print(f"\ntube sweep: {len(res.rows)} designs ({bad} failed), wall {args.wall * 1e3:.1f} mm, "
           f"bound on peak tip sag {args.bound * 1e3:.1f} mm, {elapsed:.1f} s")
-    print(f"{'payload [kg]':>12} {'d_outer [mm]':>13} {'link mass [kg]':>15} {'peak sag [mm]':>14} {'peak torque [N m]':>18}")
+    print(f"{'payload [kg]':>12} {'d_outer [mm]':>13} {'link mass [kg]':>15} {'peak sag [mm]':>14} "
+          f"{'peak torque [N m]':>18}")
     answer = {}
     for p in payloads:
         ok = [r for r in rows if r["payload"] == p and r["peak_tip_sag"] <= args.bound]
@@ -83,6 +89,8 @@ def main(argv=None) -> int:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    from flexwarp.io import atomic
+
     fig = Figure(figsize=(9, 3.8), layout="constrained")
     ax, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     for p in payloads:
@@ -103,9 +111,9 @@ def main(argv=None) -> int:
     ax2.set_title("drive effort of the quarter turn", fontsize=9)
     FigureCanvasAgg(fig)
     png = Path(args.out) / "design_sweep.png"
-    fig.savefig(png, dpi=110)
+    atomic.savefig(fig, png, dpi=110)
     print(f"plot: {png}; table: {Path(args.out) / 'results.csv'}; report: {Path(args.out) / 'report'}")
-    return 0 if res.ok else 2
+    return 0 if res.ok and not res.failed_instances else 3
 
 
 if __name__ == "__main__":

@@ -1,0 +1,186 @@
+"""run_sweep: a sweep from its config to results.csv and the report, resumable chunk by chunk."""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from flexwarp.errors import InputError
+from flexwarp.studies.sweep import backends, files
+from flexwarp.studies.sweep.chunk import Job
+from flexwarp.studies.sweep.config import SweepConfig
+from flexwarp.studies.sweep.fields import DEFAULT_CHUNK, DEFAULT_RETRIES, TOP
+from flexwarp.studies.sweep.report import influence, summary_text, write_report
+from flexwarp.studies.sweep.specs import check_samples
+
+BACKENDS = ("local", "ray")
+
+
+@dataclass
+class SweepResult:
+    out_dir: Path
+    rows: list  # one dict per sample, sorted by id
+    failed: dict = field(default_factory=dict)  # chunk -> list of error strings (chunk never succeeded)
+    retried: dict = field(default_factory=dict)  # chunk -> errors of attempts before it succeeded
+    computed_chunks: list = field(default_factory=list)
+    skipped_chunks: list = field(default_factory=list)
+    elapsed: float = 0.0
+    influence: dict = field(default_factory=dict)
+    config: SweepConfig | None = None
+
+    def summary(self) -> str:
+        return summary_text(self.rows, self.config.param_names, self.influence, self.elapsed)
+
+    @property
+    def ok(self) -> bool:
+        """No chunk failed (instances may have: see failed_instances)."""
+        return not self.failed
+
+    @property
+    def failed_instances(self) -> list:
+        """Sample ids whose solver status is not 0 (chunk failures included)."""
+        return [r["sample"] for r in self.rows if r["status"] != 0]
+
+
+@dataclass
+class _Plan:
+    """What a run needs, all checked before anything is written."""
+
+    config: SweepConfig
+    chunk: int
+    chunk_arg: int | None
+    retries: int
+    devices: list | str | None
+
+
+def _check_option(f, value, option: str):
+    """An option that overrides a config field obeys the field's declaration."""
+    if value is None:
+        return
+    try:
+        f.check(value, option)
+    except InputError:
+        raise InputError(f"{option}: expected {f.expected()}, got {value!r}") from None
+
+
+def _plan(config, backend, chunk, retries, devices) -> _Plan:
+    if isinstance(config, (str, Path)):
+        config = SweepConfig.load(config)
+    elif isinstance(config, dict):
+        config = SweepConfig.from_dict(config)
+    if backend not in BACKENDS:
+        raise InputError(f"--backend must be one of {list(BACKENDS)}, got {backend!r}")
+    chunk_arg = chunk
+    _check_option(TOP["chunk"], chunk, "--chunk")
+    _check_option(TOP["retries"], retries, "--retries")
+    chunk = chunk or config.chunk or DEFAULT_CHUNK
+    if retries is None:
+        retries = config.retries if config.retries is not None else DEFAULT_RETRIES
+    if backend == "local":
+        devices = backends.device_list(devices) if devices is not None else backends.default_devices()
+    else:
+        backends.import_ray()
+        devices = devices if isinstance(devices, str) or devices is None else ",".join(devices)
+        if devices is not None and "," in devices:
+            raise InputError("backend 'ray': give one --device for the tasks (or 'auto')")
+    return _Plan(config, chunk, chunk_arg, retries, devices)
+
+
+def _finished_chunks(out: Path, job: Job, columns: list) -> tuple[dict, list]:
+    """{chunk: rows} of the valid chunk files, and the chunks still to run."""
+    done, todo = {}, []
+    for c in range(job.n_chunks):
+        path = files.chunk_path(out, c)
+        rows = files.valid_chunk(path, job.ids(c), columns) if path.exists() else None
+        if rows is None:
+            todo.append(c)
+        else:
+            done[c] = rows
+    return done, todo
+
+
+def _merged_rows(config, job, done_rows, failed) -> list:
+    """Exactly one row per sample, sorted by id; a failed chunk leaves status -1 rows (resume recomputes it)."""
+    rows = []
+    for c in range(job.n_chunks):
+        if c in done_rows:
+            rows.extend(done_rows[c])
+        else:
+            rows.extend(files.failed_chunk_rows(config, job, c, "; ".join(failed.get(c, ["not run"]))[-300:]))
+    rows.sort(key=lambda r: r["sample"])
+    assert [r["sample"] for r in rows] == list(range(job.n))
+    return rows
+
+
+def _run_chunks(plan, job, todo, backend, emit, fault_hook, ray_address, ray_num_gpus, ray_num_cpus):
+    if not todo:
+        return
+    if backend == "local":
+        backends.run_local(job, todo, plan.devices, plan.retries, fault_hook, emit)
+    else:
+        gpus = ray_num_gpus if ray_num_gpus is not None else 0.0
+        backends.run_ray(job, todo, plan.retries, fault_hook, emit, ray_address, plan.devices or "auto", gpus,
+                         ray_num_cpus)
+
+
+def run_sweep(config: SweepConfig | dict | str | Path, out_dir, resume=False, backend="local", chunk=None,
+              devices=None, quiet=False, retries=None, report=True, ray_address=None, ray_num_gpus=None,
+              ray_num_cpus=None, on_chunk_done=None, fault_hook=None, log=None) -> SweepResult:
+    """Runs (or resumes) a sweep into out_dir (docs/sweep_format.md).
+
+    Everything (config, options, devices, the output folder, every sample) is checked before anything runs.
+    devices: local backend Warp devices (one worker each; default every CUDA device, else ["cpu"]); for Ray the
+      device inside each task ("auto": cuda:0 if the task got a GPU). on_chunk_done(chunk, rows): called after a
+      chunk file is durably written (raising there aborts the sweep, as a kill would). fault_hook(chunk, attempt):
+      called before each chunk attempt inside the worker (tests inject failures with it).
+    An interrupt (KeyboardInterrupt) propagates after the workers stopped; finished chunk files are kept.
+    """
+    t0 = time.perf_counter()
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    plan = _plan(config, backend, chunk, retries, devices)
+    config, out = plan.config, Path(out_dir)
+    chunk = files.check_output(out, config, resume, plan.chunk_arg, plan.chunk)
+    job = Job(config, chunk)
+    check_samples(config, job.values)
+    columns = files.column_names(config)
+    files.start_output(out, config, job)
+    done_rows, todo = _finished_chunks(out, job, columns)
+    result = SweepResult(out, [], skipped_chunks=sorted(done_rows), config=config)
+    n_done = sum(len(r) for r in done_rows.values())
+    if done_rows and not quiet:
+        log(f"resume: {len(done_rows)} of {job.n_chunks} chunks ({n_done} samples) already done")
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=job.n, initial=n_done, unit="sample", desc="sweep", disable=quiet, file=sys.stderr,
+               dynamic_ncols=True)
+
+    def emit(kind, c, rows, errors):
+        if kind == "ok":
+            files.write_chunk(out, c, columns, rows)
+            done_rows[c] = rows
+            result.computed_chunks.append(c)
+            if errors:
+                result.retried[c] = errors
+                log(f"chunk {c} succeeded after {len(errors)} failed attempt(s): {errors[-1]}")
+        else:
+            result.failed[c] = errors
+            log(f"chunk {c} FAILED after {len(errors)} attempt(s) (samples {job.ids(c)[0]}..{job.ids(c)[-1]}): "
+                f"{errors[-1]}")
+        bar.update(len(job.ids(c)))
+        bar.set_postfix(failed_chunks=len(result.failed), refresh=False)
+        if kind == "ok" and on_chunk_done is not None:
+            on_chunk_done(c, rows)
+
+    try:
+        _run_chunks(plan, job, todo, backend, emit, fault_hook, ray_address, ray_num_gpus, ray_num_cpus)
+    finally:
+        bar.close()
+    result.rows = _merged_rows(config, job, done_rows, result.failed)
+    files.write_results(out, config, result.rows)
+    files.write_failures(out, result.failed, result.retried)
+    result.influence = write_report(out, config, result.rows) if report else influence(result.rows,
+                                                                                         config.param_names)
+    result.elapsed = time.perf_counter() - t0
+    return result
