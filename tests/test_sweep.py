@@ -1,16 +1,35 @@
-"""Monte-Carlo design sweeps (flexwarp.sweep, issue 6): samplers, metrics, chunked heterogeneous batches,
-atomic chunk files and resume, retries and failure reporting, the local multi-worker and Ray backends, CLI."""
+"""Monte-Carlo design sweeps (flexwarp.studies.sweep): metrics, chunked heterogeneous batches, atomic chunk files
+and resume, retries and failure reporting, the local multi-worker and Ray backends, units, the command and its
+exit codes, Ctrl-C. Config reading and sampling: test_sweep_config.py."""
+import json
 import math
+import os
+import signal
+import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
 
 from flexwarp.builder import Drive, SceneBuilder
+from flexwarp.cli import main as cli_main
 from flexwarp.errors import InputError
+from flexwarp.io import atomic
 from flexwarp.solver import solve_static
-from flexwarp.sweep import (METRICS, Distribution, SweepConfig, load_results, main, read_rows, run_sweep,
-                            settling_time, simulate_chunk, unit_samples)
+from flexwarp.studies.sweep import (
+    METRIC_NAMES,
+    METRICS,
+    SweepConfig,
+    load_results,
+    read_columns,
+    read_rows,
+    run_sweep,
+    sample_values,
+    settling_time,
+    simulate_chunk,
+    write_report,
+)
 
 TINY = """
 samples = 6
@@ -43,10 +62,10 @@ def tiny_path(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def reference(tiny_path, tmp_path_factory):
+def reference(tiny_path, tmp_path_factory, device):
     """The uninterrupted tiny sweep through the command line (report included)."""
     out = tmp_path_factory.mktemp("ref") / "out"
-    assert main(["sweep", str(tiny_path), "--out", str(out), "--quiet"]) == 0
+    assert cli_main(["sweep", str(tiny_path), "--out", str(out), "--quiet", "--device", device]) == 0
     return out
 
 
@@ -58,75 +77,6 @@ def _bytes(out, name="results.csv"):
     return (out / name).read_bytes()
 
 
-# ---- sampling ----
-
-def _cfg(**kw):
-    d = dict(samples=16, seed=3, sampler="lhs", base=dict(model="FF", elements=1),
-             params=dict(d_outer=dict(dist="uniform", low=0.02, high=0.04),
-                         payload=dict(dist="choice", values=[0.0, 0.5, 2.0], weights=[1, 1, 2]),
-                         E=dict(dist="normal", mean=70e9, std=5e9, low=65e9, high=72e9),
-                         joint_damping=dict(dist="lognormal", median=0.1, sigma=0.4)))
-    d.update(kw)
-    return SweepConfig.from_dict(d)
-
-
-@pytest.mark.parametrize("sampler", ["random", "lhs", "sobol"])
-def test_sampling_is_reproducible_and_within_bounds(sampler):
-    a = _cfg(sampler=sampler).sample_values()
-    b = _cfg(sampler=sampler).sample_values()
-    c = _cfg(sampler=sampler, seed=4).sample_values()
-    assert a.shape == (16, 4)
-    np.testing.assert_array_equal(a, b)
-    assert not np.array_equal(a, c)
-    assert np.all((a[:, 0] >= 0.02) & (a[:, 0] < 0.04))
-    assert set(a[:, 1]) <= {0.0, 0.5, 2.0}
-    assert np.all((a[:, 2] >= 65e9) & (a[:, 2] <= 72e9))
-    assert np.all(a[:, 3] > 0)
-
-
-def test_lhs_and_sobol_shapes_and_stratification():
-    n, d = 32, 3
-    u = unit_samples("lhs", n, d, seed=5)
-    assert u.shape == (n, d) and np.all((u >= 0) & (u < 1))
-    for j in range(d):  # one point per stratum in every dimension
-        assert sorted(np.floor(u[:, j] * n).astype(int)) == list(range(n))
-    s = unit_samples("sobol", n, d, seed=5)
-    assert s.shape == (n, d) and np.all((s >= 0) & (s < 1))
-    for j in range(d):  # a scrambled Sobol' net of 2^5 points is stratified too
-        assert sorted(np.floor(s[:, j] * n).astype(int)) == list(range(n))
-    np.testing.assert_array_equal(s, unit_samples("sobol", n, d, seed=5))
-
-
-def test_distribution_transforms():
-    u = (np.arange(2000) + 0.5) / 2000
-    x = Distribution.parse("E", dict(dist="normal", mean=2.0, std=0.5)).ppf(u)
-    assert abs(x.mean() - 2.0) < 1e-3 and abs(x.std() - 0.5) < 0.01
-    y = Distribution.parse("payload", dict(dist="lognormal", median=0.3, sigma=0.2)).ppf(u)
-    assert abs(np.median(y) - 0.3) < 1e-3 and y.min() > 0
-    z = Distribution.parse("payload", dict(dist="choice", values=[1, 2], weights=[3, 1])).ppf(u)
-    assert abs((z == 1).mean() - 0.75) < 1e-3
-    g = SweepConfig.from_dict(dict(sampler="grid", base={}, params=dict(
-        d_outer=dict(dist="uniform", low=0.02, high=0.03, num=3), payload=dict(dist="choice", values=[0.0, 1.0]))))
-    assert g.samples == 6 and g.sample_values().shape == (6, 2)
-
-
-def test_invalid_samples_and_config_are_rejected_with_clear_errors(tmp_path):
-    cfg = SweepConfig.from_dict(dict(samples=8, seed=0, sampler="random", base=dict(d_inner=0.03),
-                                     params=dict(d_outer=dict(dist="uniform", low=0.025, high=0.035))))
-    with pytest.raises(InputError, match=r"d_inner >= d_outer: ids \["):
-        run_sweep(cfg, tmp_path / "bad", quiet=True)
-    assert not (tmp_path / "bad" / "manifest.json").exists()  # nothing was started
-    with pytest.raises(InputError, match="not a sampleable field"):
-        SweepConfig.from_dict(dict(samples=2, params=dict(model=dict(dist="choice", values=[1]))))
-    with pytest.raises(InputError, match="exclusive"):
-        SweepConfig.from_dict(dict(samples=2, base=dict(wall=0.001), params=dict(d_inner=dict(dist="uniform", low=0, high=0.01))))
-    with pytest.raises(InputError, match="unknown key"):
-        SweepConfig.from_dict(dict(samples=2, tend=1.0))
-    bad = tmp_path / "bad.toml"
-    bad.write_text("samples = 2\n[params]\nd_outer = { dist = 'beta' }\n")
-    assert main([str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 1
-
-
 # ---- metrics ----
 
 def test_settling_time_interpolates_last_crossing():
@@ -136,54 +86,58 @@ def test_settling_time_interpolates_last_crossing():
     assert settling_time(t, np.zeros(6), 0.0) == 0.0
 
 
-def test_rigid_arm_has_no_deflection():
-    """RR: the tip equals the rigid tip built from the drive angle and State.q[:, 0] (sign and frame check)."""
+def test_rigid_arm_has_no_deflection(device):
+    """RR: the tip equals the rigid tip built from the drive law and State.q[:, 0] (sign and frame check)."""
     cfg = SweepConfig.from_dict(dict(samples=2, seed=0, sampler="random", dt=0.02, t_end=0.4,
                                      base=dict(model="RR", drive_amplitude=1.0, drive_duration=0.4),
                                      params=dict(payload=dict(dist="uniform", low=0.0, high=1.0))))
-    rows = simulate_chunk(cfg, [0, 1], cfg.sample_values())
+    rows = simulate_chunk(cfg, [0, 1], sample_values(cfg), device=device)
     for r in rows:
         assert r["status"] == 0
         assert r["peak_deflection"] < 1e-8 and r["peak_tip_sag"] < 1e-12
         assert r["peak_torque"] > 1.0
 
 
-def test_failed_instance_is_reported_not_fatal(tmp_path):
-    cfg = dict(samples=2, seed=0, sampler="random", dt=0.02, t_end=0.1, max_iter=2,
-               base=dict(model="FF", elements=1, drive_amplitude=1.0, drive_duration=0.4),
-               params=dict(payload=dict(dist="uniform", low=0.0, high=1.0)))
-    res = run_sweep(cfg, tmp_path / "f", quiet=True, report=False)
-    assert res.ok  # the chunk ran; its instances failed
-    for r in read_rows(tmp_path / "f" / "results.csv"):
+def test_failed_instance_is_reported_not_fatal(tmp_path, device, capsys):
+    cfg = tmp_path / "fail.toml"
+    cfg.write_text('samples = 2\nseed = 0\nsampler = "random"\ndt = 0.02\nt_end = 0.1\nmax_iter = 2\n'
+                   '[base]\nmodel = "FF"\nelements = 1\ndrive_amplitude = 1.0\ndrive_duration = 0.4\n'
+                   '[params]\npayload = { dist = "uniform", low = 0.0, high = 1.0 }\n')
+    out = tmp_path / "f"
+    assert cli_main(["sweep", str(cfg), "--out", str(out), "--quiet", "--no-report", "--device", device]) == 3
+    assert "2 instance(s) failed" in capsys.readouterr().err
+    for r in read_rows(out / "results.csv"):
         assert r["status"] == 1 and r["status_name"] == "newton did not converge"
         assert r["fail_time"] == pytest.approx(0.02)
+    res = run_sweep(cfg, tmp_path / "f2", quiet=True, report=False, devices=device)
+    assert res.ok and res.failed_instances == [0, 1]  # the chunk ran; its instances failed
 
 
-def test_joint_torque_sign_static():
+def test_joint_torque_sign_static(device):
     """The motor torque on the child about the joint z axis is -lam[5]: an arm along +x held against gravity -y."""
     m, r = 2.0, 1.0
     b = SceneBuilder(gravity=(0, -9.81, 0))
     n = b.add_body(m, [0.1, 0.1, 0.1], position=(r, 0, 0))
     b.add_joint("revolute", None, n, position=(0, 0, 0), axis=(0, 0, 1), drive=Drive.rest_to_rest(0.0, 1.0))
-    model, state = b.finalize()
+    model, state = b.finalize(device=device)
     solve_static(model, state)
     assert -state.lam.numpy()[0, 5] == pytest.approx(m * 9.81 * r, rel=1e-10)
 
 
-def test_heterogeneous_chunk_gives_each_sample_its_result_alone(tiny_path):
+def test_heterogeneous_chunk_gives_each_sample_its_result_alone(tiny_path, device):
     cfg = SweepConfig.load(tiny_path)
-    v = cfg.sample_values()
-    batch = simulate_chunk(cfg, [0, 1, 2, 3], v[:4])
+    v = sample_values(cfg)
+    batch = simulate_chunk(cfg, [0, 1, 2, 3], v[:4], device=device)
     assert len({r["peak_deflection"] for r in batch}) == 4  # the instances really differ
     for i in (1, 3):
-        alone = simulate_chunk(cfg, [i], v[i : i + 1])[0]
-        for m in METRICS:
+        alone = simulate_chunk(cfg, [i], v[i : i + 1], device=device)[0]
+        for m in METRIC_NAMES:
             assert alone[m] == pytest.approx(batch[i][m], rel=1e-11, abs=1e-14, nan_ok=True), m
 
 
-# ---- end to end, resume, failures ----
+# ---- end to end, units, resume, failures ----
 
-def test_tiny_sweep_end_to_end(reference, tiny_path, tmp_path):
+def test_tiny_sweep_end_to_end(reference, tiny_path, tmp_path, device, capsys):
     cols = load_results(reference)
     assert list(cols["sample"]) == list(range(6)) and list(cols["chunk"]) == [0, 0, 0, 0, 1, 1]
     assert np.all(cols["status"] == 0) and np.all(np.isnan(cols["fail_time"]))
@@ -194,34 +148,65 @@ def test_tiny_sweep_end_to_end(reference, tiny_path, tmp_path):
     for png in ("histograms.png", "scatter.png", "influence.png"):
         assert (reference / "report" / png).stat().st_size > 1000
     assert len(read_rows(reference / "report" / "influence.csv")) == 5
+    assert not [p for p in reference.rglob("*") if atomic.TEMP_MARK in p.name]
     # same seed -> the same table, byte for byte
     again = tmp_path / "again"
-    assert main([str(tiny_path), "--out", str(again), "--quiet", "--no-report"]) == 0
+    assert cli_main(["sweep", str(tiny_path), "--out", str(again), "--quiet", "--no-report", "--device", device]) == 0
     assert _bytes(again) == _bytes(reference) and _bytes(again, "samples.csv") == _bytes(reference, "samples.csv")
-    # an existing sweep is never overwritten without --resume
-    assert main([str(tiny_path), "--out", str(again), "--quiet"]) == 1
+    # an existing sweep is never overwritten without --resume: bad input
+    capsys.readouterr()
+    assert cli_main(["sweep", str(tiny_path), "--out", str(again), "--quiet"]) == 2
+    assert "pass --resume" in capsys.readouterr().err
 
 
-def test_resume_after_kill_recomputes_only_unfinished_chunks(reference, tiny_path, tmp_path):
+def test_units_of_every_column(reference):
+    """columns.json names every column of results.csv in order, with the declared units."""
+    units = read_columns(reference)
+    assert list(units) == list(load_results(reference))
+    assert {m.name: m.unit for m in METRICS} == {"peak_deflection": "m", "rms_deviation": "m", "settling_time": "s",
+                                                 "peak_torque": "N m", "peak_tip_sag": "m"}
+    expected = dict(d_outer="m", wall="m", payload="kg", E="Pa", joint_damping="N m s/rad", d_inner="m",
+                    link_mass="kg", fail_time="s", sample="-", status="-")
+    expected.update({m.name: m.unit for m in METRICS})
+    assert {k: units[k]["unit"] for k in expected} == expected
+    assert all(u["meaning"] for u in units.values())
+    man = json.loads((reference / "manifest.json").read_text())
+    assert man["commit"] and man["chunk"] == 4
+
+
+def test_report_axes_carry_units(reference, tiny_path, tmp_path, monkeypatch):
+    figs = {}
+    monkeypatch.setattr(atomic, "savefig", lambda fig, path, **kw: figs.setdefault(os.path.basename(path), fig))
+    write_report(tmp_path, SweepConfig.load(tiny_path), read_rows(reference / "results.csv"))
+    hist = [ax.get_xlabel() for ax in figs["histograms.png"].axes]
+    assert hist == ["peak_deflection [m]", "rms_deviation [m]", "settling_time [s]", "peak_torque [N m]",
+                    "peak_tip_sag [m]"]
+    labels = {ax.get_xlabel() for ax in figs["scatter.png"].axes} | {ax.get_ylabel() for ax in figs["scatter.png"].axes}
+    assert {"d_outer [m]", "wall [m]", "payload [kg]", "E [Pa]", "joint_damping [N m s/rad]",
+            "peak_torque [N m]", "settling_time [s]"} <= labels
+
+
+def test_resume_after_kill_recomputes_only_unfinished_chunks(reference, tiny_path, tmp_path, device):
     out = tmp_path / "killed"
 
     def kill_after_first(chunk, rows):
         raise Killed("simulated kill after the first chunk")
 
     with pytest.raises(Killed):
-        run_sweep(tiny_path, out, quiet=True, report=False, on_chunk_done=kill_after_first)
+        run_sweep(tiny_path, out, quiet=True, report=False, on_chunk_done=kill_after_first, devices=device)
     assert (out / "chunks" / "chunk_00000.csv").exists()
     assert not (out / "chunks" / "chunk_00001.csv").exists() and not (out / "results.csv").exists()
-    res = run_sweep(tiny_path, out, resume=True, quiet=True, report=False)
+    res = run_sweep(tiny_path, out, resume=True, quiet=True, report=False, devices=device)
     assert res.skipped_chunks == [0] and res.computed_chunks == [1]
     assert _bytes(out) == _bytes(reference)
     # a lost chunk file is recomputed; everything else is kept
     (out / "chunks" / "chunk_00001.csv").unlink()
-    assert main([str(tiny_path), "--out", str(out), "--resume", "--quiet", "--no-report"]) == 0
+    assert cli_main(["sweep", str(tiny_path), "--out", str(out), "--resume", "--quiet", "--no-report",
+                     "--device", device]) == 0
     assert _bytes(out) == _bytes(reference)
     assert [r["sample"] for r in read_rows(out / "results.csv")] == list(range(6))
     with pytest.raises(InputError, match="config differs"):
-        run_sweep(_other_seed_config(tiny_path, tmp_path), out, resume=True, quiet=True)
+        run_sweep(_other_seed_config(tiny_path, tmp_path), out, resume=True, quiet=True, devices=device)
 
 
 def _other_seed_config(tiny_path, tmp_path):
@@ -230,7 +215,37 @@ def _other_seed_config(tiny_path, tmp_path):
     return p
 
 
-def test_local_workers_retry_and_report_failed_chunks(reference, tiny_path, tmp_path):
+def test_ctrl_c_stops_cleanly_and_says_how_to_resume(tmp_path, device):
+    """A real SIGINT after the first chunk: exit 130, no traceback, finished chunks and no temporary files kept,
+    and the printed command resumes the sweep."""
+    cfg = tmp_path / "long.toml"
+    cfg.write_text('samples = 20\nseed = 3\nsampler = "random"\ndt = 0.02\nt_end = 1.0\nchunk = 1\n'
+                   '[base]\nmodel = "FF"\nelements = 1\ndrive_amplitude = 1.0\ndrive_duration = 0.4\n'
+                   '[params]\npayload = { dist = "uniform", low = 0.0, high = 1.0 }\n')
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "flexwarp", "sweep", str(cfg), "--out", str(out), "--no-report", "--quiet",
+           "--device", device]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    t0 = time.monotonic()
+    while not (out / "chunks" / "chunk_00000.csv").exists() and proc.poll() is None and time.monotonic() - t0 < 120:
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    done = sorted(p.name for p in (out / "chunks").iterdir())
+    assert "chunk_00000.csv" in done and len(done) < 20 and not (out / "results.csv").exists()
+    assert not [p for p in out.rglob("*") if atomic.TEMP_MARK in p.name]
+    hint = err.strip().splitlines()[-1]
+    resume = f"flexwarp sweep {cfg} --out {out} --resume --device {device} --no-report --quiet"
+    assert hint.endswith("continue with: " + resume), hint
+    assert cli_main(resume.split()[1:]) == 0
+    rows = read_rows(out / "results.csv")
+    assert [r["sample"] for r in rows] == list(range(20)) and all(r["status"] == 0 for r in rows)
+
+
+def test_local_workers_retry_and_report_failed_chunks(reference, tiny_path, tmp_path, device):
     attempts = []
 
     def flaky(chunk, attempt):
@@ -238,8 +253,9 @@ def test_local_workers_retry_and_report_failed_chunks(reference, tiny_path, tmp_
         if chunk == 1 and attempt == 0:
             raise RuntimeError("injected failure")
 
-    # two workers over a list of (CPU) devices, chunk 1 fails once and is retried
-    res = run_sweep(tiny_path, tmp_path / "two", devices=["cpu", "cpu"], quiet=True, report=False, fault_hook=flaky)
+    # two workers over a list of devices, chunk 1 fails once and is retried
+    res = run_sweep(tiny_path, tmp_path / "two", devices=[device, device], quiet=True, report=False,
+                    fault_hook=flaky)
     assert res.ok and list(res.retried) == [1] and "injected failure" in res.retried[1][0]
     assert sorted(attempts) == [(0, 0), (1, 0), (1, 1)]
     assert _bytes(tmp_path / "two") == _bytes(reference)
@@ -249,13 +265,13 @@ def test_local_workers_retry_and_report_failed_chunks(reference, tiny_path, tmp_
             raise RuntimeError("chunk 0 is broken")
 
     out = tmp_path / "broken"
-    res = run_sweep(tiny_path, out, quiet=True, report=False, retries=1, fault_hook=broken)
+    res = run_sweep(tiny_path, out, quiet=True, report=False, retries=1, fault_hook=broken, devices=device)
     assert list(res.failed) == [0] and len(res.failed[0]) == 2  # first try + one retry, both reported
     rows = read_rows(out / "results.csv")
     assert [r["sample"] for r in rows] == list(range(6))  # never dropped: status -1 rows
     assert [r["status"] for r in rows] == [-1] * 4 + [0, 0] and "chunk 0 is broken" in rows[0]["status_name"]
     assert (out / "failures.json").exists()
-    res = run_sweep(tiny_path, out, resume=True, quiet=True, report=False)
+    res = run_sweep(tiny_path, out, resume=True, quiet=True, report=False, devices=device)
     assert res.ok and res.computed_chunks == [0]
     assert _bytes(out) == _bytes(reference) and not (out / "failures.json").exists()
 
@@ -281,3 +297,4 @@ def test_ray_missing_gives_clear_error(monkeypatch, tiny_path, tmp_path):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     with pytest.raises(InputError, match="needs the ray package"):
         run_sweep(tiny_path, tmp_path / "noray", backend="ray", quiet=True, report=False)
+    assert not (tmp_path / "noray").exists()  # checked before anything is written

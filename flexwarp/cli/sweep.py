@@ -1,6 +1,7 @@
 """flexwarp sweep: Monte-Carlo design sweep of the two-link arm from a TOML config (docs/sweep_format.md)."""
 from __future__ import annotations
 
+import argparse
 import shlex
 import sys
 
@@ -17,20 +18,20 @@ def add_arguments(p):
     from flexwarp.studies.sweep.fields import DEFAULT_CHUNK, DEFAULT_RETRIES
 
     p.add_argument("config", help="sweep configuration (TOML, see docs/sweep_format.md)")
-    p.add_argument("--out", required=True, help="output folder (checked before the run)")
+    p.add_argument("--out", required=True, default=argparse.SUPPRESS, help="output folder (checked before the run)")
     p.add_argument("--resume", action="store_true",
                    help="keep the finished chunks of an interrupted sweep in --out and run the rest")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local: worker threads, one per --device; ray: one Ray task per chunk")
     p.add_argument("--chunk", type=int, default=None,
-                   help=f"samples per batch (default: the config's chunk, else {DEFAULT_CHUNK})")
+                   help=f"samples per batch; None: the config's chunk, else {DEFAULT_CHUNK}")
     p.add_argument("--device", default=None,
-                   help="Warp device(s): 'cpu', 'cuda:0', or a comma list, one local worker each (default: every "
-                        "CUDA device, else cpu); ray: one device or 'auto'")
+                   help="Warp device(s): 'cpu', 'cuda:0', or a comma list, one local worker each (None: every "
+                        "CUDA device, else cpu); ray: one device or 'auto' (None: cuda:0 if the task has a GPU)")
     p.add_argument("--retries", type=int, default=None,
-                   help=f"re-runs of a chunk that raised (default: the config's retries, else {DEFAULT_RETRIES})")
-    p.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local instance)")
-    p.add_argument("--ray-gpus", type=float, default=None, help="GPUs per Ray task (default 0)")
+                   help=f"re-runs of a chunk that raised; None: the config's retries, else {DEFAULT_RETRIES}")
+    p.add_argument("--ray-address", default=None, help="Ray cluster address; None: start a local instance")
+    p.add_argument("--ray-gpus", type=float, default=0.0, help="GPUs per Ray task")
     p.add_argument("--no-report", action="store_true", help="skip the report (PNG plots and influence.csv)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or progress messages")
     return p
@@ -65,7 +66,7 @@ def resume_command(args) -> str:
     cmd = ["flexwarp", "sweep", args.config, "--out", args.out, "--resume"]
     for opt in ("backend", "chunk", "device", "retries", "ray_address", "ray_gpus"):
         v = getattr(args, opt)
-        if v is not None and not (opt == "backend" and v == "local"):
+        if v is not None and not (opt == "backend" and v == "local") and not (opt == "ray_gpus" and v == 0.0):
             cmd += [f"--{opt.replace('_', '-')}", str(v)]
     cmd += [f"--{f.replace('_', '-')}" for f in ("no_report", "quiet") if getattr(args, f)]
     return shlex.join(cmd)

@@ -81,7 +81,7 @@ _FILES = f"""\
 `--resume` keeps every valid chunk file and computes only the others (the config must be the one the sweep was
 started with; the chunk size is the sweep's own, {DEFAULT_CHUNK} unless the config or the first run's --chunk said
 otherwise). results.csv stays machine-readable: its header holds the column names only, their units are in
-columns.json (`flexwarp.studies.sweep.read_columns(DIR)`), and the table of units is below.
+columns.json (`flexwarp.studies.sweep.read_columns(DIR)`), listed in the table of columns above.
 """
 
 _TAIL = """\
@@ -104,6 +104,11 @@ def _section(table: Table, title: str) -> str:
     return f"{title}\n\n{body}"
 
 
+def _cell(text: str) -> str:
+    """Text for a Markdown table cell (|x| stays inside its cell)."""
+    return text.replace("|", r"\|")
+
+
 def _columns_table() -> str:
     rows = list(ID_COLUMNS) + [Column("<param>", "its unit", "each sampled parameter, in [params] order "
                                                            "(units in the [base] table)")]
@@ -113,7 +118,7 @@ def _columns_table() -> str:
              "(without `chunk`). The deflection is d(t) = tip - rigid tip, the rigid tip being where rigid links "
              "of the same lengths put it at the same joint angles (joint-1 drive angle, State.q elbow angle).", "",
              "| column | unit | meaning |", "|---|---|---|"]
-    lines += [f"| `{c.name}` | {c.unit or '-'} | {c.meaning} |" for c in rows]
+    lines += [f"| `{c.name}` | {c.unit or '-'} | {_cell(c.meaning)} |" for c in rows]
     return "\n".join(lines) + "\n"
 
 

@@ -46,7 +46,7 @@ TOP = Table("", (
     Field("settle_fraction", "float", "-", 0.1, low=0.0, low_open=True,
           doc="settling threshold, fraction of the peak deflection"),
     Field("settle_about", "choice", "", "zero", choices=("zero", "final"),
-          doc="zero: settle |d|; final: settle |d - mean of d over the last 10 % of the run|"),
+          doc="zero: the deflection d settles to 0; final: to the mean of d over the last 10 % of the run"),
     _SOLVER["max_iter"],
     Field("base", "table", "", OPTIONAL, doc="fixed two-link fields, see [base]"),
     Field("params", "table", "", OPTIONAL, doc="sampled fields and their distributions, see [params]"),
@@ -95,8 +95,9 @@ BASE = Table("base", SAMPLED + (
 ), doc="Fixed fields of every sample (flexwarp.scenes.TwoLinkSpec). A field given here may not be sampled too.")
 """[base]: fixed fields of every sample."""
 
+_MATERIAL_DOC = dict(E="Young's modulus", nu="Poisson's ratio", rho="density", G="shear modulus (default E / (2 (1 + nu)))")
 MATERIAL = Table("base.material", tuple(
-    replace(BASE[k], default=OPTIONAL if k == "G" else REQUIRED) for k in MATERIAL_KEYS
+    replace(BASE[k], default=OPTIONAL if k == "G" else REQUIRED, doc=_MATERIAL_DOC[k]) for k in MATERIAL_KEYS
 ), doc="A material given as a table instead of a name.")
 
 PARAMS = Table("params", tuple(replace(f, type="table", default=OPTIONAL) for f in SAMPLED),
