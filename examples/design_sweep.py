@@ -35,6 +35,59 @@ def config(quick: bool, wall: float) -> dict:
     )
 
 
+def lightest_tubes(rows, payloads, bound, wall) -> dict:
+    """{payload: row of the lightest tube whose peak sag stays under bound}; prints the table and the answer."""
+    print(f"{'payload [kg]':>12} {'d_outer [mm]':>13} {'link mass [kg]':>15} {'peak sag [mm]':>14} "
+          f"{'peak torque [N m]':>18}")
+    answer = {}
+    for p in payloads:
+        ok = [r for r in rows if r["payload"] == p and r["peak_tip_sag"] <= bound]
+        if not ok:
+            print(f"{p:>12.2f} {'none':>13}   (no tube of the grid meets the bound)")
+            continue
+        best = min(ok, key=lambda r: r["link_mass"])
+        answer[p] = best
+        print(f"{p:>12.2f} {best['d_outer'] * 1e3:>13.1f} {best['link_mass']:>15.3f} "
+              f"{best['peak_tip_sag'] * 1e3:>14.2f} {best['peak_torque']:>18.2f}")
+    if answer:
+        worst = max(answer)
+        b = answer[worst]
+        print(f"\nanswer: for payloads up to {worst:g} kg the lightest tube under {bound * 1e3:.0f} mm of sag is "
+              f"d_outer = {b['d_outer'] * 1e3:.1f} mm x {wall * 1e3:.1f} mm wall ({b['link_mass']:.3f} kg of tube)"
+              if len(answer) == len(payloads) else
+              f"\nanswer: the bound is met up to payload {worst:g} kg only (see the table)")
+    return answer
+
+
+def plot(png, rows, payloads, answer, bound):
+    """Peak sag and peak torque against the tube diameter, one line per payload (written whole)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from flexwarp.io import atomic
+
+    fig = Figure(figsize=(9, 3.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    for p in payloads:
+        sel = sorted((r for r in rows if r["payload"] == p), key=lambda r: r["d_outer"])
+        d = np.array([r["d_outer"] for r in sel]) * 1e3
+        line, = ax.plot(d, [r["peak_tip_sag"] * 1e3 for r in sel], "o-", ms=3, label=f"payload {p:g} kg")
+        ax2.plot(d, [r["peak_torque"] for r in sel], "o-", ms=3, color=line.get_color())
+        if p in answer:
+            ax.plot(answer[p]["d_outer"] * 1e3, answer[p]["peak_tip_sag"] * 1e3, "*", ms=14, color=line.get_color())
+    ax.axhline(bound * 1e3, color="k", ls="--", lw=1, label="bound")
+    ax.set_xlabel("tube outer diameter [mm]")
+    ax.set_ylabel("peak tip sag |z| [mm]")
+    ax.set_yscale("log")
+    ax.legend(fontsize=8)
+    ax.set_title("star: lightest tube under the bound", fontsize=9)
+    ax2.set_xlabel("tube outer diameter [mm]")
+    ax2.set_ylabel("peak joint-1 torque [N m]")
+    ax2.set_title("drive effort of the quarter turn", fontsize=9)
+    atomic.savefig(fig, png, dpi=110)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--bound", type=float, default=0.03, help="allowed peak tip sag [m] (default 0.03)")
@@ -61,57 +114,13 @@ def main(argv=None) -> int:
         return 2
     elapsed = time.perf_counter() - t0
     rows = [r for r in res.rows if r["status"] == 0]
-    bad = len(res.rows) - len(rows)
     payloads = sorted({r["payload"] for r in res.rows})
     print(res.summary())
-    print(f"\ntube sweep: {len(res.rows)} designs ({bad} failed), wall {args.wall * 1e3:.1f} mm, "
-          f"bound on peak tip sag {args.bound * 1e3:.1f} mm, {elapsed:.1f} s")
-    print(f"{'payload [kg]':>12} {'d_outer [mm]':>13} {'link mass [kg]':>15} {'peak sag [mm]':>14} "
-          f"{'peak torque [N m]':>18}")
-    answer = {}
-    for p in payloads:
-        ok = [r for r in rows if r["payload"] == p and r["peak_tip_sag"] <= args.bound]
-        if not ok:
-            print(f"{p:>12.2f} {'none':>13}   (no tube of the grid meets the bound)")
-            continue
-        best = min(ok, key=lambda r: r["link_mass"])
-        answer[p] = best
-        print(f"{p:>12.2f} {best['d_outer'] * 1e3:>13.1f} {best['link_mass']:>15.3f} "
-              f"{best['peak_tip_sag'] * 1e3:>14.2f} {best['peak_torque']:>18.2f}")
-    if answer:
-        worst = max(answer)
-        b = answer[worst]
-        print(f"\nanswer: for payloads up to {worst:g} kg the lightest tube under {args.bound * 1e3:.0f} mm of sag is "
-              f"d_outer = {b['d_outer'] * 1e3:.1f} mm x {args.wall * 1e3:.1f} mm wall ({b['link_mass']:.3f} kg of tube)"
-              if len(answer) == len(payloads) else
-              f"\nanswer: the bound is met up to payload {worst:g} kg only (see the table)")
-
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from flexwarp.io import atomic
-
-    fig = Figure(figsize=(9, 3.8), layout="constrained")
-    ax, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
-    for p in payloads:
-        sel = sorted((r for r in rows if r["payload"] == p), key=lambda r: r["d_outer"])
-        d = np.array([r["d_outer"] for r in sel]) * 1e3
-        line, = ax.plot(d, [r["peak_tip_sag"] * 1e3 for r in sel], "o-", ms=3, label=f"payload {p:g} kg")
-        ax2.plot(d, [r["peak_torque"] for r in sel], "o-", ms=3, color=line.get_color())
-        if p in answer:
-            ax.plot(answer[p]["d_outer"] * 1e3, answer[p]["peak_tip_sag"] * 1e3, "*", ms=14, color=line.get_color())
-    ax.axhline(args.bound * 1e3, color="k", ls="--", lw=1, label="bound")
-    ax.set_xlabel("tube outer diameter [mm]")
-    ax.set_ylabel("peak tip sag |z| [mm]")
-    ax.set_yscale("log")
-    ax.legend(fontsize=8)
-    ax.set_title("star: lightest tube under the bound", fontsize=9)
-    ax2.set_xlabel("tube outer diameter [mm]")
-    ax2.set_ylabel("peak joint-1 torque [N m]")
-    ax2.set_title("drive effort of the quarter turn", fontsize=9)
-    FigureCanvasAgg(fig)
+    print(f"\ntube sweep: {len(res.rows)} designs ({len(res.rows) - len(rows)} failed), wall {args.wall * 1e3:.1f} "
+          f"mm, bound on peak tip sag {args.bound * 1e3:.1f} mm, {elapsed:.1f} s")
+    answer = lightest_tubes(rows, payloads, args.bound, args.wall)
     png = Path(args.out) / "design_sweep.png"
-    atomic.savefig(fig, png, dpi=110)
+    plot(png, rows, payloads, answer, args.bound)
     print(f"plot: {png}; table: {Path(args.out) / 'results.csv'}; report: {Path(args.out) / 'report'}")
     return 0 if res.ok and not res.failed_instances else 3
 

@@ -95,7 +95,8 @@ BASE = Table("base", SAMPLED + (
 ), doc="Fixed fields of every sample (flexwarp.scenes.TwoLinkSpec). A field given here may not be sampled too.")
 """[base]: fixed fields of every sample."""
 
-_MATERIAL_DOC = dict(E="Young's modulus", nu="Poisson's ratio", rho="density", G="shear modulus (default E / (2 (1 + nu)))")
+_MATERIAL_DOC = dict(E="Young's modulus", nu="Poisson's ratio", rho="density",
+                     G="shear modulus (default E / (2 (1 + nu)))")
 MATERIAL = Table("base.material", tuple(
     replace(BASE[k], default=OPTIONAL if k == "G" else REQUIRED, doc=_MATERIAL_DOC[k]) for k in MATERIAL_KEYS
 ), doc="A material given as a table instead of a name.")

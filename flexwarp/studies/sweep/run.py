@@ -7,10 +7,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from flexwarp.errors import InputError
-from flexwarp.studies.sweep import backends, files
+from flexwarp.studies.sweep.backends import default_devices, device_list, import_ray, run_local, run_ray
 from flexwarp.studies.sweep.chunk import Job
 from flexwarp.studies.sweep.config import SweepConfig
 from flexwarp.studies.sweep.fields import DEFAULT_CHUNK, DEFAULT_RETRIES, TOP
+from flexwarp.studies.sweep.files import (
+    check_output,
+    chunk_path,
+    column_names,
+    failed_chunk_rows,
+    start_output,
+    valid_chunk,
+    write_chunk,
+    write_failures,
+    write_results,
+)
 from flexwarp.studies.sweep.report import influence, summary_text, write_report
 from flexwarp.studies.sweep.specs import check_samples
 
@@ -78,9 +89,9 @@ def _plan(config, backend, chunk, retries, devices) -> _Plan:
     if retries is None:
         retries = config.retries if config.retries is not None else DEFAULT_RETRIES
     if backend == "local":
-        devices = backends.device_list(devices) if devices is not None else backends.default_devices()
+        devices = device_list(devices) if devices is not None else default_devices()
     else:
-        backends.import_ray()
+        import_ray()
         devices = devices if isinstance(devices, str) or devices is None else ",".join(devices)
         if devices is not None and "," in devices:
             raise InputError("backend 'ray': give one --device for the tasks (or 'auto')")
@@ -91,8 +102,8 @@ def _finished_chunks(out: Path, job: Job, columns: list) -> tuple[dict, list]:
     """{chunk: rows} of the valid chunk files, and the chunks still to run."""
     done, todo = {}, []
     for c in range(job.n_chunks):
-        path = files.chunk_path(out, c)
-        rows = files.valid_chunk(path, job.ids(c), columns) if path.exists() else None
+        path = chunk_path(out, c)
+        rows = valid_chunk(path, job.ids(c), columns) if path.exists() else None
         if rows is None:
             todo.append(c)
         else:
@@ -107,7 +118,7 @@ def _merged_rows(config, job, done_rows, failed) -> list:
         if c in done_rows:
             rows.extend(done_rows[c])
         else:
-            rows.extend(files.failed_chunk_rows(config, job, c, "; ".join(failed.get(c, ["not run"]))[-300:]))
+            rows.extend(failed_chunk_rows(config, job, c, "; ".join(failed.get(c, ["not run"]))[-300:]))
     rows.sort(key=lambda r: r["sample"])
     assert [r["sample"] for r in rows] == list(range(job.n))
     return rows
@@ -117,11 +128,10 @@ def _run_chunks(plan, job, todo, backend, emit, fault_hook, ray_address, ray_num
     if not todo:
         return
     if backend == "local":
-        backends.run_local(job, todo, plan.devices, plan.retries, fault_hook, emit)
+        run_local(job, todo, plan.devices, plan.retries, fault_hook, emit)
     else:
         gpus = ray_num_gpus if ray_num_gpus is not None else 0.0
-        backends.run_ray(job, todo, plan.retries, fault_hook, emit, ray_address, plan.devices or "auto", gpus,
-                         ray_num_cpus)
+        run_ray(job, todo, plan.retries, fault_hook, emit, ray_address, plan.devices or "auto", gpus, ray_num_cpus)
 
 
 def run_sweep(config: SweepConfig | dict | str | Path, out_dir, resume=False, backend="local", chunk=None,
@@ -140,11 +150,11 @@ def run_sweep(config: SweepConfig | dict | str | Path, out_dir, resume=False, ba
     log = log or (lambda msg: print(msg, file=sys.stderr))
     plan = _plan(config, backend, chunk, retries, devices)
     config, out = plan.config, Path(out_dir)
-    chunk = files.check_output(out, config, resume, plan.chunk_arg, plan.chunk)
+    chunk = check_output(out, config, resume, plan.chunk_arg, plan.chunk)
     job = Job(config, chunk)
     check_samples(config, job.values)
-    columns = files.column_names(config)
-    files.start_output(out, config, job)
+    columns = column_names(config)
+    start_output(out, config, job)
     done_rows, todo = _finished_chunks(out, job, columns)
     result = SweepResult(out, [], skipped_chunks=sorted(done_rows), config=config)
     n_done = sum(len(r) for r in done_rows.values())
@@ -158,7 +168,7 @@ def run_sweep(config: SweepConfig | dict | str | Path, out_dir, resume=False, ba
 
     def emit(kind, c, rows, errors):
         if kind == "ok":
-            files.write_chunk(out, c, columns, rows)
+            write_chunk(out, c, columns, rows)
             done_rows[c] = rows
             result.computed_chunks.append(c)
             if errors:
@@ -178,8 +188,8 @@ def run_sweep(config: SweepConfig | dict | str | Path, out_dir, resume=False, ba
     finally:
         bar.close()
     result.rows = _merged_rows(config, job, done_rows, result.failed)
-    files.write_results(out, config, result.rows)
-    files.write_failures(out, result.failed, result.retried)
+    write_results(out, config, result.rows)
+    write_failures(out, result.failed, result.retried)
     result.influence = write_report(out, config, result.rows) if report else influence(result.rows,
                                                                                          config.param_names)
     result.elapsed = time.perf_counter() - t0
