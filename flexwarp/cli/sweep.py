@@ -24,13 +24,13 @@ def add_arguments(p):
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local: worker threads, one per --device; ray: one Ray task per chunk")
     p.add_argument("--chunk", type=int, default=None,
-                   help=f"samples per batch; None: the config's chunk, else {DEFAULT_CHUNK}")
+                   help=f"samples per batch; default: the config's chunk, else {DEFAULT_CHUNK}")
     p.add_argument("--device", default=None,
-                   help="Warp device(s): 'cpu', 'cuda:0', or a comma list, one local worker each (None: every "
-                        "CUDA device, else cpu); ray: one device or 'auto' (None: cuda:0 if the task has a GPU)")
+                   help="Warp device(s): 'cpu', 'cuda:0', or a comma list, one local worker each (default: every "
+                        "CUDA device, else cpu); ray: one device or 'auto' (default: cuda:0 if the task has a GPU)")
     p.add_argument("--retries", type=int, default=None,
-                   help=f"re-runs of a chunk that raised; None: the config's retries, else {DEFAULT_RETRIES}")
-    p.add_argument("--ray-address", default=None, help="Ray cluster address; None: start a local instance")
+                   help=f"re-runs of a chunk that raised; default: the config's retries, else {DEFAULT_RETRIES}")
+    p.add_argument("--ray-address", default=None, help="Ray cluster address; default: start a local instance")
     p.add_argument("--ray-gpus", type=float, default=0.0, help="GPUs per Ray task")
     p.add_argument("--no-report", action="store_true", help="skip the report (PNG plots and influence.csv)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or progress messages")

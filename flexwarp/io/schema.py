@@ -62,8 +62,9 @@ class Field:
     def bounds_text(self) -> str:
         if self.type == "choice":
             return ", ".join(f"`{c}`" for c in self.choices)
-        lo = "" if self.low is None else f"{'>' if self.low_open else '>='} {self.low:g}"
-        hi = "" if self.high is None else f"{'<' if self.high_open else '<='} {self.high:g}"
+        num = (lambda x: str(int(x))) if self.type == "int" else (lambda x: f"{x:g}")
+        lo = "" if self.low is None else f"{'>' if self.low_open else '>='} {num(self.low)}"
+        hi = "" if self.high is None else f"{'<' if self.high_open else '<='} {num(self.high)}"
         return ", ".join(x for x in (lo, hi) if x)
 
     def expected(self) -> str:
@@ -177,9 +178,10 @@ class Table:
         if self.doc:
             lines += [self.doc, ""]
         lines += ["| key | type | unit | default | allowed | meaning |", "|---|---|---|---|---|---|"]
+        cell = lambda text: str(text).replace("|", "\\|")
         for f in self.fields:
-            lines.append(f"| `{f.name}` | {TYPE_TEXT.get(f.type, f.type)} | {f.unit or '-'} | {f.default_text()} | "
-                         f"{f.bounds_text() or '-'} | {f.doc} |")
+            lines.append(f"| `{f.name}` | {TYPE_TEXT.get(f.type, f.type)} | {cell(f.unit or '-')} | "
+                         f"{cell(f.default_text())} | {cell(f.bounds_text() or '-')} | {cell(f.doc)} |")
         return "\n".join(lines) + "\n"
 
 
