@@ -37,7 +37,8 @@ from flexwarp import se3np
 from flexwarp.builder import SceneBuilder
 from flexwarp.references import four_bar_builder
 from flexwarp.scenes import tip_positions, two_link
-from flexwarp.solver import STATUS_NAMES, GeneralizedAlpha, SolverOptions, Workspace, assemble, dense_matrix
+from flexwarp.kernels.codes import STATUS_TEXT as STATUS_NAMES
+from flexwarp.solver import GeneralizedAlpha, SolverOptions, Workspace, assemble, dense_matrix
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)

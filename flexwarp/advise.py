@@ -49,7 +49,9 @@ def _physics_fingerprint() -> str:
     kdir = os.path.dirname(kern.__file__)
     here = os.path.dirname(os.path.abspath(__file__))
     files = sorted(os.path.join(kdir, f) for f in os.listdir(kdir) if f.endswith(".py"))
-    files += [os.path.join(here, f) for f in ("solver.py", "builder.py", "scenes.py", "sections.py")]
+    sdir = os.path.join(here, "solver")
+    files += sorted(os.path.join(sdir, f) for f in os.listdir(sdir) if f.endswith(".py"))
+    files += [os.path.join(here, f) for f in ("builder.py", "scenes.py", "sections.py")]
     for path in files:
         with open(path, "rb") as fh:
             h.update(fh.read())

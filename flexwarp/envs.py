@@ -46,7 +46,8 @@ from flexwarp.kernels.codes import DriveKind
 from flexwarp.errors import InputError
 from flexwarp.scenes import TWO_LINK_MODELS, TwoLinkSpec, rigid_tube_link
 from flexwarp.sections import Section
-from flexwarp.solver import STATUS_NAMES, GeneralizedAlpha, SolverOptions, solve_static
+from flexwarp.kernels.codes import STATUS_TEXT as STATUS_NAMES
+from flexwarp.solver import GeneralizedAlpha, SolverOptions, solve_static
 
 try:  # Gymnasium is optional: the spaces are declared with it when it is installed
     from gymnasium.spaces import Box

@@ -1218,7 +1218,7 @@ def _run(argv):
         return 130
     if a.out:
         res.save(a.out)
-    from flexwarp.solver import STATUS_NAMES
+    from flexwarp.kernels.codes import STATUS_TEXT as STATUS_NAMES
 
     print(res.summary())
     for i, st, tf in res.failed:

@@ -613,7 +613,8 @@ def simulate_chunk(config: SweepConfig, sample_ids, values, device="cpu", chunk_
     _SetupLock shared by concurrent workers (None when running alone)."""
     from flexwarp.builder import finalize_batch
     from flexwarp.scenes import tip_positions, two_link
-    from flexwarp.solver import STATUS_NAMES, GeneralizedAlpha, SolverOptions
+    from flexwarp.kernels.codes import STATUS_TEXT as STATUS_NAMES
+    from flexwarp.solver import GeneralizedAlpha, SolverOptions
 
     exclusive = lock.exclusive if lock is not None else contextlib.nullcontext
     shared = lock.shared if lock is not None else contextlib.nullcontext

@@ -12,7 +12,8 @@ import warp as wp
 
 from flexwarp.errors import InputError
 from flexwarp.scenes import TwoLinkSpec, tip_positions, two_link
-from flexwarp.solver import STATUS_NAMES, GeneralizedAlpha, SolverOptions
+from flexwarp.kernels.codes import STATUS_TEXT as STATUS_NAMES
+from flexwarp.solver import GeneralizedAlpha, SolverOptions
 
 # rho_inf = 0.5: every model of the grid converges at h = 1e-1 (see bench/RESULTS.md); 0.9 fails for FF there
 DEFAULT_RHO_INF = 0.5

@@ -1,8 +1,8 @@
-"""Test-only kernels that expose flexwarp.kernels.beam_inertia to NumPy."""
+"""Test-only kernels that expose flexwarp.kernels.consistent_inertia to NumPy."""
 import numpy as np
 import warp as wp
 
-from flexwarp.kernels import beam_inertia
+from flexwarp.kernels import consistent_inertia
 from flexwarp.kernels.lie import mat66d, vec6d
 
 # no loop unrolling: cold compile ~5 s instead of ~20 s on CPU (results identical)
@@ -37,7 +37,7 @@ def probe_inertia(
         vb[k] = v_in[i, k + 6]
         aa[k] = a_in[i, k]
         ab[k] = a_in[i, k + 6]
-    fa, fb, m_aa, m_ab, m_ba, m_bb, c_aa, c_ab, c_ba, c_bb = beam_inertia.consistent_inertia(
+    fa, fb, m_aa, m_ab, m_ba, m_bb, c_aa, c_ab, c_ba, c_bb = consistent_inertia.consistent_inertia(
         d_in[i], length[i], mcs_in[i], va, vb, aa, ab
     )
     for k in range(6):
@@ -67,7 +67,7 @@ def probe_section(
     for k in range(6):
         va[k] = v_in[i, k]
         vb[k] = v_in[i, k + 6]
-    qa, qb, qdv = beam_inertia.section_velocity(sig_in[i], d_in[i], va, vb)
+    qa, qb, qdv = consistent_inertia.section_velocity(sig_in[i], d_in[i], va, vb)
     _put(q_out, i, 0, 0, qa)
     _put(q_out, i, 0, 6, qb)
     qdv_out[i] = qdv

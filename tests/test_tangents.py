@@ -21,7 +21,7 @@ def jittered_state(builder, model, rng, pose_scale=0.05, rot_scale=0.3):
 
 
 def scene_all_joints(kind, driven=False, inertia="lumped"):
-    # the consistent gravity load's tangent leaves out dQ/dd (quasi-Newton, kernels/inertia.py): no gravity there;
+    # the consistent gravity load's tangent leaves out dQ/dd (quasi-Newton, kernels/consistent_gravity.py): no gravity there;
     # test_consistent_gravity_is_exact_for_free_fall checks that load
     gravity = (0.3, -1.0, -9.81) if inertia == "lumped" else (0.0, 0.0, 0.0)
     b = SceneBuilder(gravity=gravity, inertia=inertia)

@@ -1,6 +1,6 @@
-"""Block storage of the iteration matrix and its solvers: a per-instance structured elimination (6x6 node
-blocks eliminated leaves-first along the beam forest, bordered by the joint coordinates and multipliers) and the
-dense LU reference (scattered from the same blocks). One thread per instance; no host round trips.
+"""Linear solvers of the Newton step on the block-stored iteration matrix: a per-instance structured elimination
+(6x6 node blocks eliminated leaves-first along the beam forest, bordered by the joint coordinates and multipliers)
+and the dense LU reference (scattered from the same blocks). One thread per instance; no host round trips.
 
 Block arrays are stored batch-last ([node, instance], [node, z, instance]) so that neighbouring threads
 (instances) touch neighbouring memory on a GPU.
@@ -8,31 +8,32 @@ Block arrays are stored batch-last ([node, instance], [node, z, instance]) so th
 Structured path, with S = [[A, D], [C, Z]] (A: node blocks, Z: border), per node i in elimination order with
 parent p (the neighbour eliminated later):  g_i = A_ii^-1 r_i, G_i = A_ii^-1 D_i, L_i = A_ii^-1 A_ip;
 A_pp -= A_pi L_i, D_p -= A_pi G_i, r_p -= A_pi g_i, C_p -= C_i L_i, Z -= C_i G_i, r_z -= C_i g_i.
-Only the structurally non-zero border columns of D_i, C_i are visited. Then Z z = r_z (dense LU, partial pivoting) and x_i = g_i - L_i x_p - G_i z in reverse order.
+Only the structurally non-zero border columns of D_i, C_i are visited. Then Z z = r_z (dense LU, partial
+pivoting) and x_i = g_i - L_i x_p - G_i z in reverse order.
 """
 import warp as wp
 
-from flexwarp.kernels.assembly import read6
+from flexwarp.kernels.arrays import read6
+from flexwarp.kernels.codes import Status
 from flexwarp.kernels.lie import mat66d, vec6d
 
 wp.set_module_options({"enable_backward": False})
 
-STATUS_SINGULAR = wp.constant(3)
-
-
 @wp.kernel
 def scatter_dense(
-    active_in: wp.array(dtype=int),
+    # Model:
     elem_node: wp.array2d(dtype=int),
     n_node: int,
     n_elem: int,
+    nz: int,
+    # Data in:
+    active_in: wp.array(dtype=int),
     diag_in: wp.array2d(dtype=mat66d),
     offd_in: wp.array2d(dtype=mat66d),
     cpl_col_in: wp.array3d(dtype=vec6d),
     cpl_row_in: wp.array3d(dtype=vec6d),
     border_in: wp.array3d(dtype=wp.float64),
-    nz: int,
-    # Out:
+    # Data out:
     mat_out: wp.array3d(dtype=wp.float64),
 ):
     """dim = (batch, n): writes row block i of the dense matrix (reference path and tests); nz = n - 6 nn (the
@@ -113,10 +114,12 @@ def lu_solve(a: wp.array3d(dtype=wp.float64), x: wp.array2d(dtype=wp.float64), b
 
 @wp.kernel
 def dense_solve(
+    # Data in:
     active_in: wp.array(dtype=int),
     resid_in: wp.array2d(dtype=wp.float64),
+    # Data in/out (destroyed):
     mat_io: wp.array3d(dtype=wp.float64),
-    # Out:
+    # Data out:
     sol_out: wp.array2d(dtype=wp.float64),
     status_out: wp.array(dtype=int),
 ):
@@ -128,7 +131,7 @@ def dense_solve(
     for i in range(n):
         sol_out[b, i] = -resid_in[b, i]
     if lu_solve(mat_io, sol_out, b, n, 0) == 0:
-        status_out[b] = STATUS_SINGULAR
+        status_out[b] = wp.static(Status.SINGULAR.value)
 
 
 @wp.func
@@ -180,10 +183,10 @@ def structured_solve(
     elim_cols: wp.array2d(dtype=int),
     n_node: int,
     nz: int,
-    # In:
+    # Data in:
     active_in: wp.array(dtype=int),
     resid_in: wp.array2d(dtype=wp.float64),
-    # In/out (destroyed):
+    # Data in/out (destroyed):
     diag_io: wp.array2d(dtype=mat66d),
     offd_in: wp.array2d(dtype=mat66d),
     cpl_col_io: wp.array3d(dtype=vec6d),
@@ -193,7 +196,7 @@ def structured_solve(
     lmat: wp.array2d(dtype=mat66d),
     gvec: wp.array2d(dtype=vec6d),
     gmat: wp.array3d(dtype=vec6d),
-    # Out:
+    # Data out:
     sol_out: wp.array2d(dtype=wp.float64),
     status_out: wp.array(dtype=int),
 ):
@@ -211,7 +214,7 @@ def structured_solve(
         p = elim_parent[i]
         ainv, ok = inverse6(diag_io[i, b])
         if ok == 0:
-            status_out[b] = STATUS_SINGULAR
+            status_out[b] = wp.static(Status.SINGULAR.value)
             return
         g = ainv * gvec[i, b]
         gvec[i, b] = g
@@ -240,7 +243,7 @@ def structured_solve(
                 border_io[z1, z2, b] = border_io[z1, z2, b] - wp.dot(crow, gmat[i, z2, b])
     if nz > 0:
         if lu_solve(border_io, sol_out, b, nz, c0) == 0:
-            status_out[b] = STATUS_SINGULAR
+            status_out[b] = wp.static(Status.SINGULAR.value)
             return
     for kk in range(n_node):
         ni = elim_order[n_node - 1 - kk]

@@ -1,21 +1,17 @@
 """Lie-group generalized-alpha step kernels (Bruls, Cardona, Arnold 2012; formulation Sec. 5.2): predictor,
-configuration update, Newton update, convergence test, commit, and the static update."""
+configuration update, Newton update, convergence test, begin/end of a step and commit."""
 import warp as wp
 
 from flexwarp.kernels import lie
-from flexwarp.kernels.assembly import read6
-from flexwarp.kernels.lie import mat63d, mat66d, vec6d
+from flexwarp.kernels.arrays import read6
+from flexwarp.kernels.codes import Status
+from flexwarp.kernels.lie import mat66d
 
 wp.set_module_options({"enable_backward": False})
 
-STATUS_OK = wp.constant(0)
-STATUS_NOT_CONVERGED = wp.constant(1)
-STATUS_NONFINITE = wp.constant(2)
-
-
 @wp.kernel
 def predict(
-    # Solver in:
+    # Data in:
     active_in: wp.array(dtype=int),
     v_n_in: wp.array2d(dtype=wp.float64),
     vdot_n_in: wp.array2d(dtype=wp.float64),
@@ -25,7 +21,7 @@ def predict(
     alpha_f: wp.float64,
     gamma: wp.float64,
     beta: wp.float64,
-    # Out:
+    # Data out:
     v_out: wp.array2d(dtype=wp.float64),
     vdot_out: wp.array2d(dtype=wp.float64),
     a_star_out: wp.array2d(dtype=wp.float64),
@@ -46,14 +42,14 @@ def predict(
 
 @wp.kernel
 def configure(
-    # Solver in:
+    # Data in:
     active_in: wp.array(dtype=int),
     pose_n_in: wp.array2d(dtype=wp.mat44d),
     q_n_in: wp.array2d(dtype=wp.float64),
     dq_in: wp.array2d(dtype=wp.float64),
     h: wp.float64,
     n_node: int,
-    # Out:
+    # Data out:
     pose_out: wp.array2d(dtype=wp.mat44d),
     tan_out: wp.array2d(dtype=mat66d),
     q_out: wp.array2d(dtype=wp.float64),
@@ -73,7 +69,7 @@ def configure(
 
 @wp.kernel
 def newton_update(
-    # In:
+    # Data in:
     active_in: wp.array(dtype=int),
     sol_in: wp.array2d(dtype=wp.float64),
     h: wp.float64,
@@ -81,7 +77,7 @@ def newton_update(
     gamma_p: wp.float64,
     lam_scale: wp.float64,
     nq: int,
-    # Out:
+    # Data out:
     dq_out: wp.array2d(dtype=wp.float64),
     v_out: wp.array2d(dtype=wp.float64),
     vdot_out: wp.array2d(dtype=wp.float64),
@@ -102,7 +98,7 @@ def newton_update(
 
 @wp.kernel
 def convergence(
-    # In:
+    # Data in:
     sol_in: wp.array2d(dtype=wp.float64),
     dq_in: wp.array2d(dtype=wp.float64),
     h: wp.float64,
@@ -110,7 +106,7 @@ def convergence(
     atol: wp.float64,
     rtol: wp.float64,
     max_iter: int,
-    # In/out:
+    # Data in/out:
     active_io: wp.array(dtype=int),
     status_io: wp.array(dtype=int),
     iters_io: wp.array(dtype=int),
@@ -123,7 +119,7 @@ def convergence(
         return
     iteration = iters_io[b]
     iters_io[b] = iteration + 1
-    if status_io[b] != STATUS_OK:
+    if status_io[b] != wp.static(Status.OK.value):
         active_io[b] = 0
         return
     s = wp.float64(0.0)
@@ -138,29 +134,33 @@ def convergence(
         if not wp.isfinite(sol_in[b, i]):
             finite = 0
     if finite == 0:
-        status_io[b] = STATUS_NONFINITE
+        status_io[b] = wp.static(Status.NONFINITE.value)
         active_io[b] = 0
         return
     if wp.sqrt(s / wp.float64(nq)) < lie.ONE:
         active_io[b] = 0
     elif iteration + 1 >= max_iter:
-        status_io[b] = STATUS_NOT_CONVERGED
+        status_io[b] = wp.static(Status.NOT_CONVERGED.value)
         active_io[b] = 0
     else:
         wp.atomic_add(n_active_io, 0, 1)
 
 
 @wp.kernel
-def reset_count(n_active_out: wp.array(dtype=int)):
+def reset_count(
+    # Data out:
+    n_active_out: wp.array(dtype=int),
+):
     n_active_out[0] = 0
 
 
 @wp.kernel
 def begin_step(
+    # Data in:
     frozen_in: wp.array(dtype=int),
     lam_in: wp.array2d(dtype=wp.float64),
     q_in: wp.array2d(dtype=wp.float64),
-    # Out:
+    # Data out:
     active_out: wp.array(dtype=int),
     status_out: wp.array(dtype=int),
     iters_out: wp.array(dtype=int),
@@ -172,7 +172,7 @@ def begin_step(
     b = wp.tid()
     act = 1 - frozen_in[b]
     active_out[b] = act
-    status_out[b] = 0
+    status_out[b] = wp.static(Status.OK.value)
     iters_out[b] = 0
     if b == 0:
         n_active_out[0] = 1
@@ -184,11 +184,12 @@ def begin_step(
 
 @wp.kernel
 def end_step(
+    # Data in:
     status_in: wp.array(dtype=int),
     iters_in: wp.array(dtype=int),
     time_in: wp.array(dtype=wp.float64),
     h: wp.float64,
-    # In/out (state):
+    # Data in/out (state):
     frozen_io: wp.array(dtype=int),
     status_io: wp.array(dtype=int),
     fail_time_io: wp.array(dtype=wp.float64),
@@ -200,7 +201,7 @@ def end_step(
         return
     newton_iters_out[b] = iters_in[b]
     st = status_in[b]
-    if st != STATUS_OK:
+    if st != wp.static(Status.OK.value):
         status_io[b] = st
         frozen_io[b] = 1
         fail_time_io[b] = time_in[b] + h
@@ -208,7 +209,7 @@ def end_step(
 
 @wp.kernel
 def commit(
-    # In:
+    # Data in:
     status_in: wp.array(dtype=int),
     pose_in: wp.array2d(dtype=wp.mat44d),
     q_in: wp.array2d(dtype=wp.float64),
@@ -221,7 +222,7 @@ def commit(
     h: wp.float64,
     n_node: int,
     nq: int,
-    # Out (state):
+    # Data out (state):
     pose_out: wp.array2d(dtype=wp.mat44d),
     q_out: wp.array2d(dtype=wp.float64),
     v_out: wp.array2d(dtype=wp.float64),
@@ -233,7 +234,7 @@ def commit(
     """Accepts the converged iterate; a_{n+1} = a* + (1 - alpha_f)/(1 - alpha_m) vdot. Failed instances keep
     their last good state and are frozen (contained) from then on. dim = (batch, nq + nc)."""
     b, i = wp.tid()
-    if frozen_in[b] != 0 or status_in[b] != STATUS_OK:
+    if frozen_in[b] != 0 or status_in[b] != wp.static(Status.OK.value):
         return
     if i < n_node:
         pose_out[b, i] = pose_in[b, i]
@@ -247,102 +248,3 @@ def commit(
         lam_out[b, i - nq] = lam_in[b, i - nq]
     if i == 0:
         time_out[b] = time_out[b] + h
-
-
-@wp.kernel
-def static_update(
-    # In:
-    active_in: wp.array(dtype=int),
-    sol_in: wp.array2d(dtype=wp.float64),
-    n_node: int,
-    nq: int,
-    max_rotation: wp.float64,
-    # Out:
-    pose_out: wp.array2d(dtype=wp.mat44d),
-    q_out: wp.array2d(dtype=wp.float64),
-    lam_out: wp.array2d(dtype=wp.float64),
-):
-    """Static Newton update H <- H exp(s dx) with a step limiter s = min(1, max_rotation / max |dtheta|)."""
-    b = wp.tid()
-    if active_in[b] == 0:
-        return
-    big = wp.float64(0.0)
-    for i in range(n_node):
-        r0 = 6 * i
-        big = wp.max(big, wp.length(wp.vec3d(sol_in[b, r0 + 3], sol_in[b, r0 + 4], sol_in[b, r0 + 5])))
-    s = wp.float64(1.0)
-    if big > max_rotation:
-        s = max_rotation / big
-    for i in range(n_node):
-        x = s * read6(sol_in, b, 6 * i)
-        pose_out[b, i] = pose_out[b, i] * lie.se3_exp(x)
-    for i in range(6 * n_node, nq):
-        q_out[b, i - 6 * n_node] = q_out[b, i - 6 * n_node] + s * sol_in[b, i]
-    for i in range(nq, sol_in.shape[1]):
-        lam_out[b, i - nq] = lam_out[b, i - nq] + s * sol_in[b, i]
-
-
-JOINT_PLANAR = wp.constant(5)  # indices in flexwarp.model.JOINT_TYPES
-JOINT_SPHERICAL = wp.constant(6)
-PI = wp.constant(wp.float64(3.141592653589793))
-
-
-@wp.func
-def se3_tan_dir(x: vec6d, u: vec6d):
-    """DT_SE3(x)[u] u, the derivative of T_SE3 along u applied to u, by a central difference (used only when a
-    chart is switched; error ~1e-10 relative)."""
-    nu = wp.length(u)
-    if nu == wp.float64(0.0):
-        return vec6d()
-    e = wp.float64(1.0e-6) / nu
-    return (lie.se3_tan(x + e * u) - lie.se3_tan(x - e * u)) * u / (lie.TWO * e)
-
-
-@wp.kernel
-def rechart_joints(
-    # Model:
-    joint_type: wp.array(dtype=int),
-    joint_drive: wp.array(dtype=int),
-    joint_coord_adr: wp.array(dtype=int),
-    joint_axes: wp.array2d(dtype=mat63d),
-    n_node: int,
-    # In/out (state):
-    frozen_in: wp.array(dtype=int),
-    q_io: wp.array2d(dtype=wp.float64),
-    v_io: wp.array2d(dtype=wp.float64),
-    vdot_io: wp.array2d(dtype=wp.float64),
-    a_io: wp.array2d(dtype=wp.float64),
-):
-    """Keeps the exponential coordinates of passive planar and spherical joints on the principal chart (relative
-    rotation <= pi), away from the singularity of T at 2 pi: x = A q is replaced by x' = log(exp(x)), the same
-    relative motion, q' = A^T x'; rates follow from the joint twist V = T(x) A qdot = T(x') A qdot' and
-    accelerations from Vdot = T(x) A qddot + DT(x)[A qdot] A qdot (also applied to the generalized-alpha
-    pseudo-accelerations a). dim = (n_joint, batch)."""
-    j, b = wp.tid()
-    kind = joint_type[j]
-    if (kind != JOINT_SPHERICAL and kind != JOINT_PLANAR) or joint_drive[j] != 0 or frozen_in[b] != 0:
-        return
-    adr = joint_coord_adr[j]
-    axes = joint_axes[b % joint_axes.shape[0], j]
-    q = wp.vec3d(q_io[b, adr], q_io[b, adr + 1], q_io[b, adr + 2])
-    x = axes * q
-    if wp.length(lie.ang(x)) <= PI:
-        return
-    x2 = lie.se3_log(lie.se3_exp(x))
-    at = wp.transpose(axes)
-    t1 = lie.se3_tan(x)
-    t2inv = lie.se3_tan_inv(x2)
-    k0 = 6 * n_node + adr
-    qd = wp.vec3d(v_io[b, k0], v_io[b, k0 + 1], v_io[b, k0 + 2])
-    qd2 = at * (t2inv * (t1 * (axes * qd)))
-    curv = se3_tan_dir(x, axes * qd) - se3_tan_dir(x2, axes * qd2)
-    qdd = wp.vec3d(vdot_io[b, k0], vdot_io[b, k0 + 1], vdot_io[b, k0 + 2])
-    qdd2 = at * (t2inv * (t1 * (axes * qdd) + curv))
-    qa = wp.vec3d(a_io[b, k0], a_io[b, k0 + 1], a_io[b, k0 + 2])
-    qa2 = at * (t2inv * (t1 * (axes * qa) + curv))
-    q2 = at * x2
-    for c in range(3):
-        q_io[b, adr + c] = q2[c]
-        v_io[b, k0 + c] = qd2[c]
-        vdot_io[b, k0 + c] = qdd2[c]
-        a_io[b, k0 + c] = qa2[c]

@@ -1,0 +1,52 @@
+"""Options of the generalized-alpha solver, declared once (SOLVER_FIELDS), and its coefficients (Sec. 5.1)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexwarp.io.schema import REQUIRED, Field, check_fields
+
+
+def alpha_coefficients(rho_inf: float):
+    """alpha_m = (2 rho - 1)/(rho + 1), alpha_f = rho/(rho + 1), gamma = 1/2 + alpha_f - alpha_m,
+    beta = (gamma + 1/2)^2 / 4 (Sec. 5.1)."""
+    am = (2 * rho_inf - 1) / (rho_inf + 1)
+    af = rho_inf / (rho_inf + 1)
+    gamma = 0.5 + af - am
+    beta = 0.25 * (gamma + 0.5) ** 2
+    return am, af, gamma, beta
+
+
+SOLVER_FIELDS = (
+    Field("dt", "float", "s", REQUIRED, low=0.0, low_open=True, high=1e3, doc="time step h"),
+    Field("rho_inf", "float", "-", 0.5, low=0.0, high=1.0,
+          doc="spectral radius at infinite frequency (numerical damping)"),
+    Field("max_iter", "int", "-", 25, low=1, high=1000, doc="Newton iterations per step before an instance fails"),
+    Field("atol", "float", "m, rad", 1e-10, low=0.0, low_open=True, doc="absolute increment tolerance"),
+    Field("rtol", "float", "-", 1e-8, low=0.0, doc="relative increment tolerance"),
+    Field("scaled", "bool", "", True, doc="Bottasso scaling of the iteration matrix (Sec. 4.3)"),
+    Field("linear_solver", "choice", "", "auto", choices=("auto", "structured", "dense"),
+          doc="structured elimination (auto: unless beam elements form a cycle) or the dense LU reference"),
+    Field("use_graphs", "bool", "", True, doc="replay the step from captured graphs after the first one"),
+)
+"""SolverOptions' fields, declared once: scene files ([solver]) and sweep configs read the same declarations."""
+
+
+@dataclass
+class SolverOptions:
+    """Options of the generalized-alpha solver; fields, units and bounds in SOLVER_FIELDS."""
+
+    dt: float
+    rho_inf: float = 0.5
+    max_iter: int = 25
+    atol: float = 1e-10
+    rtol: float = 1e-8
+    scaled: bool = True
+    linear_solver: str = "auto"
+    use_graphs: bool = True
+
+    def __post_init__(self):
+        if isinstance(self.dt, np.floating):
+            self.dt = float(self.dt)
+        check_fields("SolverOptions", SOLVER_FIELDS, self)
