@@ -12,6 +12,7 @@ import numpy as np
 import warp as wp
 
 from flexwarp import se3np
+from flexwarp.drive_law import drive_law
 from flexwarp.errors import InputError
 from flexwarp.kernels.codes import DRIVE_LABELS, INERTIA_LABELS, JOINT_LABELS, DriveKind, JointType
 from flexwarp.model import WARP_DTYPES, Model, State
@@ -36,9 +37,11 @@ def joint_axes(kind: str, pitch: float = 0.0) -> np.ndarray:
 
 @dataclass
 class Drive:
-    """Prescribed joint motion q(t) per coordinate. kind: rest_to_rest (q0 + amp (t/T - sin(2 pi t/T)/2 pi),
-    held after T), constant_velocity (q0 + rate t), sine (q0 + amp sin(rate t + phase)), spinup (Simo-Vu-Quoc,
-    amp = final rate, duration = T_s), target (q, qdot, qddot written each step into State.drive_target)."""
+    """Prescribed joint motion q(t) per coordinate (formulation Sec. 4.4; the law is flexwarp.drive_law). kind (a
+    DriveKind or its label): rest_to_rest (q0 + amp (t/T - sin(2 pi t/T)/2 pi), held after T), constant_velocity
+    (q0 + rate t), sine (q0 + amp sin(rate t + phase)), spinup (Simo-Vu-Quoc, amp = final rate, duration = T_s),
+    target (q, qdot, qddot written each step into State.drive_target, starting at q0). `kind` is kept as the
+    label; `code` is the DriveKind."""
 
     kind: str
     q0: float = 0.0
@@ -47,47 +50,48 @@ class Drive:
     phase: float = 0.0
 
     def __post_init__(self):
+        if isinstance(self.kind, DriveKind):
+            self.kind = self.kind.label
         if self.kind not in DRIVE_LABELS:
             raise InputError(f"drive.kind must be one of {list(DRIVE_LABELS)}, got {self.kind!r}")
         for name in ("q0", "amplitude", "duration", "phase"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
                 raise InputError(f"drive.{name} must be a finite number, got {v!r}")
-        if self.kind in ("rest_to_rest", "spinup") and self.duration <= 0:
+        if self.code in (DriveKind.REST_TO_REST, DriveKind.SPINUP) and self.duration <= 0:
             raise InputError(f"drive.duration must be > 0 for kind {self.kind!r}, got {self.duration!r}")
 
     @staticmethod
     def rest_to_rest(amplitude, duration, q0=0.0):
-        return Drive("rest_to_rest", q0, amplitude, duration)
+        return Drive(DriveKind.REST_TO_REST, q0, amplitude, duration)
 
     @staticmethod
     def constant_velocity(rate, q0=0.0):
-        return Drive("constant_velocity", q0, 0.0, rate)
+        return Drive(DriveKind.CONSTANT_VELOCITY, q0, 0.0, rate)
 
     @staticmethod
     def sine(amplitude, rate, phase=0.0, q0=0.0):
-        return Drive("sine", q0, amplitude, rate, phase)
+        return Drive(DriveKind.SINE, q0, amplitude, rate, phase)
 
     @staticmethod
     def spinup(final_rate, duration, q0=0.0):
-        return Drive("spinup", q0, final_rate, duration)
+        return Drive(DriveKind.SPINUP, q0, final_rate, duration)
 
     @staticmethod
     def target(q0=0.0):
-        return Drive("target", q0)
+        return Drive(DriveKind.TARGET, q0)
 
     @property
     def code(self) -> DriveKind:
         return DriveKind.from_label(self.kind)
 
     def params(self):
+        """(q0, amplitude, duration or rate, phase), as stored in Model.drive_params."""
         return np.array([self.q0, self.amplitude, self.duration, self.phase])
 
     def initial(self):
-        """q, qdot at t = 0 (from flexwarp.drive_law, the host twin of the kernel's drive law)."""
-        from flexwarp.drive_law import drive_law
-
-        q, qd, _ = drive_law(self.code, self.params(), 0.0)
+        """q, qdot at t = 0 from flexwarp.drive_law (a target drive starts at rest at q0)."""
+        q, qd, _ = drive_law(self.code, self.params(), 0.0, target=(self.q0, 0.0, 0.0))
         return float(q), float(qd)
 
 
