@@ -18,6 +18,7 @@ from flexwarp.kernels.codes import DRIVE_LABELS, INERTIA_LABELS, JOINT_LABELS, D
 from flexwarp.model import WARP_DTYPES, Model, State
 from flexwarp.sections import Material, Section
 
+
 # joint axes A (columns in [U; W] order, joint axis = local z of the joint frame), formulation Sec. 4.1
 def joint_axes(kind: str, pitch: float = 0.0) -> np.ndarray:
     cols = {
@@ -212,7 +213,9 @@ class SceneBuilder:
     # ---- nodes and bodies ----
     def add_node(self, pose=None, name=None) -> int:
         h = np.eye(4) if pose is None else np.asarray(pose, dtype=np.float64)
-        if h.shape != (4, 4) or not np.all(np.isfinite(h)) or not np.allclose(h[:3, :3] @ h[:3, :3].T, np.eye(3), atol=1e-9):
+        rigid = h.shape == (4, 4) and np.all(np.isfinite(h))
+        rigid = rigid and np.allclose(h[:3, :3] @ h[:3, :3].T, np.eye(3), atol=1e-9)
+        if not rigid:
             raise InputError(f"node pose must be a finite 4x4 rigid transform, got {pose!r}")
         self.node_pose.append(h.copy())
         self.node_vel.append(np.zeros(6))
@@ -492,7 +495,8 @@ def finalize_batch(builders, device: str = "cpu", batch: int | None = None):
         batch=nb, n_node=topo["n_node"], n_elem=topo["n_elem"], n_joint=topo["n_joint"], n_jcoord=topo["n_jcoord"],
         inertia=topo["inertia"], gravity=np.array(topo["gravity"]), device=device,
         elem_node=iarr(topo["elem_node"], (1, 2)) if topo["n_elem"] else wp.zeros((1, 2), dtype=int, device=device),
-        joint_type=iarr(topo["joint_type"]), joint_parent=iarr(topo["joint_parent"]), joint_child=iarr(topo["joint_child"]),
+        joint_type=iarr(topo["joint_type"]), joint_parent=iarr(topo["joint_parent"]),
+        joint_child=iarr(topo["joint_child"]),
         joint_ncoord=iarr(topo["joint_ncoord"]), joint_coord_adr=iarr(topo["joint_coord_adr"]),
         joint_drive=iarr(topo["joint_drive"]),
         names=dict(nodes=builders[0].node_names, joints=[j.name for j in builders[0].joints]),

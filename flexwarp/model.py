@@ -29,12 +29,16 @@ class Model:
       elem_d0: reference relative configuration log(H_A0^-1 H_B0) [m, rad], (*, ne) vec6.
       elem_stiffness: sectional stiffness K [N, N m^2], (*, ne) 6x6.
       elem_mass: sectional mass per length M_cs [kg/m, kg m], (*, ne) 6x6.
-      node_mass: body-frame 6x6 mass of each node (rigid bodies, payloads, lumped beam mass) [kg, kg m, kg m^2], (*, nn).
-      node_load: dead load on each node in the inertial frame, [force N; moment N m], (*, nn) vec6; scaled by State.load_factor.
-      joint_type, joint_parent (-1 = ground), joint_child: (nj,) int.
-      joint_ncoord: coordinates k of each joint (0..3), (nj,) int.
-      joint_coord_adr: first index of its coordinates in the passive-coordinate vector, (nj,) int (-1 if driven).
-      joint_drive: drive kind (0 passive, 1 rest-to-rest, 2 constant velocity, 3 sine, 4 spin-up, 5 target), (nj,) int.
+      node_mass: body-frame 6x6 mass of each node (rigid bodies, payloads, lumped beam mass) [kg, kg m, kg m^2],
+        (*, nn).
+      node_load: dead load on each node in the inertial frame, [force N; moment N m], (*, nn) vec6; scaled by
+        State.load_factor.
+      joint_type: JointType code of each joint (kernels.codes), (nj,) int.
+      joint_parent (-1 = ground), joint_child: (nj,) int.
+      joint_ncoord: coordinates k of each joint (0..3, kernels.codes.JOINT_NCOORD), (nj,) int.
+      joint_coord_adr: first index of its coordinates in the passive-coordinate vector, (nj,) int (-1 if driven or
+        without coordinates).
+      joint_drive: DriveKind code of each joint (kernels.codes; 0 = passive), (nj,) int.
       joint_frame_parent, joint_frame_child: joint frames C_A, C_B relative to their nodes [m], (*, nj) 4x4.
       joint_axes: A (6 x 3, k columns used), (*, nj).
       joint_damping: viscous damping on each passive coordinate [N m s/rad or N s/m], (*, nj) vec3.
@@ -97,7 +101,7 @@ class State:
       a: generalized-alpha pseudo-accelerations, (B, nq).
       lam: Lagrange multipliers of the joints [N, N m], (B, max(nc, 1)).
       time: simulation time of each instance [s], (B,).
-      status: 0 ok, 1 Newton did not converge, 2 non-finite, 3 singular matrix, (B,) int.
+      status: Status code (kernels.codes; 0 ok, see status_text), (B,) int.
       frozen: 1 once an instance failed; it then keeps its last good state, (B,) int.
       fail_time: time of the step that failed [s] (NaN if none), (B,).
       newton_iters: Newton iterations of the last step, (B,) int.
