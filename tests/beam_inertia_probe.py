@@ -77,44 +77,44 @@ def _f64(x, shape):
     return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), shape))
 
 
-def run_inertia(d, length, mcs, v, a):
+def run_inertia(device, d, length, mcs, v, a):
     """d (n,6), length (n,), mcs (n,6,6), v and a (n,12) -> f (n,12), M (n,12,12), C_T (n,12,12)."""
     d = np.atleast_2d(d)
     n = d.shape[0]
-    f = wp.zeros((n, 12), dtype=wp.float64, device="cpu")
-    m = wp.zeros((n, 12, 12), dtype=wp.float64, device="cpu")
-    c = wp.zeros((n, 12, 12), dtype=wp.float64, device="cpu")
+    f = wp.zeros((n, 12), dtype=wp.float64, device=device)
+    m = wp.zeros((n, 12, 12), dtype=wp.float64, device=device)
+    c = wp.zeros((n, 12, 12), dtype=wp.float64, device=device)
     wp.launch(
         probe_inertia,
         dim=n,
         inputs=[
-            wp.array(_f64(d, (n, 6)), dtype=vec6d, device="cpu"),
-            wp.array(_f64(length, (n,)), dtype=wp.float64, device="cpu"),
-            wp.array(_f64(mcs, (n, 6, 6)), dtype=mat66d, device="cpu"),
-            wp.array(_f64(v, (n, 12)), dtype=wp.float64, device="cpu"),
-            wp.array(_f64(a, (n, 12)), dtype=wp.float64, device="cpu"),
+            wp.array(_f64(d, (n, 6)), dtype=vec6d, device=device),
+            wp.array(_f64(length, (n,)), dtype=wp.float64, device=device),
+            wp.array(_f64(mcs, (n, 6, 6)), dtype=mat66d, device=device),
+            wp.array(_f64(v, (n, 12)), dtype=wp.float64, device=device),
+            wp.array(_f64(a, (n, 12)), dtype=wp.float64, device=device),
         ],
         outputs=[f, m, c],
-        device="cpu",
+        device=device,
     )
     return f.numpy().copy(), m.numpy().copy(), c.numpy().copy()
 
 
-def run_section(sig, d, v):
+def run_section(device, sig, d, v):
     """sig (n,), d (n,6), v (n,12) -> Q (n,6,12), Qdot v (n,6)."""
     sig = np.atleast_1d(np.asarray(sig, dtype=np.float64))
     n = sig.shape[0]
-    q = wp.zeros((n, 6, 12), dtype=wp.float64, device="cpu")
-    qdv = wp.zeros(n, dtype=vec6d, device="cpu")
+    q = wp.zeros((n, 6, 12), dtype=wp.float64, device=device)
+    qdv = wp.zeros(n, dtype=vec6d, device=device)
     wp.launch(
         probe_section,
         dim=n,
         inputs=[
-            wp.array(sig, dtype=wp.float64, device="cpu"),
-            wp.array(_f64(d, (n, 6)), dtype=vec6d, device="cpu"),
-            wp.array(_f64(v, (n, 12)), dtype=wp.float64, device="cpu"),
+            wp.array(sig, dtype=wp.float64, device=device),
+            wp.array(_f64(d, (n, 6)), dtype=vec6d, device=device),
+            wp.array(_f64(v, (n, 12)), dtype=wp.float64, device=device),
         ],
         outputs=[q, qdv],
-        device="cpu",
+        device=device,
     )
     return q.numpy().copy(), qdv.numpy().copy()

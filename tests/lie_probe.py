@@ -37,19 +37,21 @@ def probe_so3_log(r_in: wp.array(dtype=wp.mat33d), w_out: wp.array(dtype=wp.vec3
     w_out[i] = lie.so3_log(r_in[i])
 
 
-def run_lie(x, f):
+def run_lie(device, x, f):
+    """Lie operators at twists x (n, 6) and wrenches f (n, 6) on `device`, as NumPy arrays by name."""
     n = x.shape[0]
-    xs = wp.array(x, dtype=vec6d, device="cpu")
-    fs = wp.array(f, dtype=vec6d, device="cpu")
-    outs = [wp.zeros(n, dtype=wp.mat44d, device="cpu"), wp.zeros(n, dtype=vec6d, device="cpu")]
-    outs += [wp.zeros(n, dtype=mat66d, device="cpu") for _ in range(6)]
-    wp.launch(probe_lie, dim=n, inputs=[xs, fs], outputs=outs, device="cpu")
+    xs = wp.array(x, dtype=vec6d, device=device)
+    fs = wp.array(f, dtype=vec6d, device=device)
+    outs = [wp.zeros(n, dtype=wp.mat44d, device=device), wp.zeros(n, dtype=vec6d, device=device)]
+    outs += [wp.zeros(n, dtype=mat66d, device=device) for _ in range(6)]
+    wp.launch(probe_lie, dim=n, inputs=[xs, fs], outputs=outs, device=device)
     names = ["exp", "log", "tan", "tan_inv", "dtinv", "hat", "check", "adj"]
     return {k: o.numpy().copy() for k, o in zip(names, outs)}
 
 
-def run_so3_log(r):
-    rs = wp.array(r, dtype=wp.mat33d, device="cpu")
-    w = wp.zeros(r.shape[0], dtype=wp.vec3d, device="cpu")
-    wp.launch(probe_so3_log, dim=r.shape[0], inputs=[rs], outputs=[w], device="cpu")
+def run_so3_log(device, r):
+    """so3_log of rotations r (n, 3, 3) on `device`."""
+    rs = wp.array(r, dtype=wp.mat33d, device=device)
+    w = wp.zeros(r.shape[0], dtype=wp.vec3d, device=device)
+    wp.launch(probe_so3_log, dim=r.shape[0], inputs=[rs], outputs=[w], device=device)
     return w.numpy().copy()

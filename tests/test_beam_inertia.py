@@ -2,9 +2,8 @@
 closed forms at the straight reference, expm-based quadrature of int Q^T M Q ds, finite differences,
 rigid-body Newton-Euler and the Euler-Lagrange equations of the element kinetic energy."""
 import numpy as np
-from scipy.linalg import expm
-
 from beam_inertia_probe import run_inertia, run_section
+from scipy.linalg import expm
 from se3ref import hat, skew, tilde
 
 
@@ -73,7 +72,7 @@ def bent(rng, length, phi):
 PHIS = [0.0, 1e-3, 0.2, 0.26, 0.49, 0.51, 1.0]
 
 
-def test_reference_mass_closed_form(rng):
+def test_reference_mass_closed_form(rng, device):
     for length in [0.35, 1.0, 2.5]:
         for mcs in [np.diag([2.0, 2.0, 2.0, 0.3, 0.1, 0.2]), section_mass(rng)]:
             d0 = np.array([length, 0, 0, 0, 0, 0.0])
@@ -81,7 +80,7 @@ def test_reference_mass_closed_form(rng):
             ref_aa = length * (mcs / 3 - (h0.T @ mcs + mcs @ h0) / 24 + h0.T @ mcs @ h0 / 120)
             ref_ab = length * (mcs / 6 + (mcs @ h0 - h0.T @ mcs) / 24 - h0.T @ mcs @ h0 / 120)
             ref_bb = length * (mcs / 3 + (h0.T @ mcs + mcs @ h0) / 24 + h0.T @ mcs @ h0 / 120)
-            _, m, _ = run_inertia(d0, length, mcs, rng.normal(size=12), rng.normal(size=12))
+            _, m, _ = run_inertia(device, d0, length, mcs, rng.normal(size=12), rng.normal(size=12))
             m = m[0]
             scale = np.abs(m).max()
             np.testing.assert_allclose(m[:6, :6], ref_aa, atol=1e-13 * scale, rtol=0)
@@ -90,12 +89,12 @@ def test_reference_mass_closed_form(rng):
             np.testing.assert_allclose(m[6:, 6:], ref_bb, atol=1e-13 * scale, rtol=0)
 
 
-def test_mass_matches_numpy_quadrature(rng):
+def test_mass_matches_numpy_quadrature(rng, device):
     length = 1.3
     mcs = section_mass(rng)
     for phi in PHIS:
         d = bent(rng, length, phi)
-        _, m, _ = run_inertia(d, length, mcs, rng.normal(size=12), rng.normal(size=12))
+        _, m, _ = run_inertia(device, d, length, mcs, rng.normal(size=12), rng.normal(size=12))
         # same 5-point Gauss-Legendre rule: the implementation (to roundoff)
         ref5 = mass_numpy(d, length, mcs, n=5)
         np.testing.assert_allclose(m[0], ref5, atol=1e-14 * np.abs(ref5).max(), rtol=0)
@@ -106,7 +105,7 @@ def test_mass_matches_numpy_quadrature(rng):
         assert np.linalg.eigvalsh(0.5 * (m[0] + m[0].T)).min() > 0
 
 
-def test_force_derivatives_finite_difference(rng):
+def test_force_derivatives_finite_difference(rng, device):
     """df/dvdot = M (f is linear in vdot) and C_T = df/dv (f is quadratic in v: central FD is exact)."""
     length = 0.9
     mcs = section_mass(rng)
@@ -114,7 +113,7 @@ def test_force_derivatives_finite_difference(rng):
     ds = np.array([bent(rng, length, phi) for phi in PHIS])
     v = rng.normal(size=(n, 12))
     a = rng.normal(size=(n, 12))
-    f0, m0, c0 = run_inertia(ds, length, mcs, v, a)
+    f0, m0, c0 = run_inertia(device, ds, length, mcs, v, a)
     h = 1e-3
     dv_plus, dv_minus, da_plus, da_minus = [], [], [], []
     for i in range(n):
@@ -126,7 +125,7 @@ def test_force_derivatives_finite_difference(rng):
             da_plus.append((ds[i], v[i], a[i] + e))
             da_minus.append((ds[i], v[i], a[i] - e))
     batch = dv_plus + dv_minus + da_plus + da_minus
-    fb, _, _ = run_inertia(np.array([b[0] for b in batch]), length, mcs,
+    fb, _, _ = run_inertia(device, np.array([b[0] for b in batch]), length, mcs,
                            np.array([b[1] for b in batch]), np.array([b[2] for b in batch]))
     nk = 12 * n
     fd_v = (fb[:nk] - fb[nk:2 * nk]) / (2 * h)
@@ -138,7 +137,7 @@ def test_force_derivatives_finite_difference(rng):
         np.testing.assert_allclose(c0[i], jac_v, atol=1e-10 * np.abs(jac_v).max(), rtol=0)
 
 
-def test_rigid_motion_newton_euler(rng):
+def test_rigid_motion_newton_euler(rng, device):
     """ddot = 0: v_B = Ad_{exp(-d)} v_A, vdot_B = Ad_{exp(-d)} vdot_A. The element moves rigidly and the
     nodal forces, reduced to node A, equal M_A vdot_A - hat(v_A)^T M_A v_A with M_A the rigid mass matrix
     of the curved element about frame A, from the section poses exp(sig d) (quadrature, 40 points)."""
@@ -150,7 +149,7 @@ def test_rigid_motion_newton_euler(rng):
         va, aa = rng.normal(size=6), rng.normal(size=6)
         v = np.concatenate([va, ad_ba @ va])
         a = np.concatenate([aa, ad_ba @ aa])
-        f, _, _ = run_inertia(d, length, mcs, v, a)
+        f, _, _ = run_inertia(device, d, length, mcs, v, a)
         f = f[0]
         got = f[:6] + ad_ba.T @ f[6:]
         # 5 points: same rule as the element (identity holds section by section); 40: converged
@@ -165,11 +164,11 @@ def test_rigid_motion_newton_euler(rng):
             np.testing.assert_allclose(got, ref, atol=tol * np.abs(ref).max(), rtol=0)
         # each section has zero strain rate: Qdot v = 0 everywhere
         sig = np.linspace(0.0, 1.0, 5)
-        _, qdv = run_section(sig, np.tile(d, (5, 1)), np.tile(v, (5, 1)))
+        _, qdv = run_section(device, sig, np.tile(d, (5, 1)), np.tile(v, (5, 1)))
         assert np.abs(qdv).max() < 1e-13 * np.abs(v).max()
 
 
-def test_qdot_v_time_finite_difference(rng):
+def test_qdot_v_time_finite_difference(rng, device):
     """Qdot v = d/dt [Q(sig, d + t ddot) v] at t = 0, ddot = P(d) v (4th-order central FD, NumPy Q)."""
     length = 1.2
     h = 1e-3
@@ -178,7 +177,7 @@ def test_qdot_v_time_finite_difference(rng):
         d = bent(rng, length, phi)
         v = rng.normal(size=12)
         dd = p_mat(d) @ v
-        q, qdv = run_section(sigs, np.tile(d, (len(sigs), 1)), np.tile(v, (len(sigs), 1)))
+        q, qdv = run_section(device, sigs, np.tile(d, (len(sigs), 1)), np.tile(v, (len(sigs), 1)))
         for i, s in enumerate(sigs):
             qv = [q_mat(s, d + t * dd) @ v for t in (-2 * h, -h, h, 2 * h)]
             ref = (qv[0] - 8 * qv[1] + 8 * qv[2] - qv[3]) / (12 * h)
@@ -187,7 +186,7 @@ def test_qdot_v_time_finite_difference(rng):
             np.testing.assert_allclose(qdv[i], ref, atol=1e-10 * np.abs(v).max(), rtol=0)
 
 
-def test_euler_lagrange_of_kinetic_energy(rng):
+def test_euler_lagrange_of_kinetic_energy(rng, device):
     """f_iner = d/dt(M(d) v) - diag(hat(v_A), hat(v_B))^T M v - P(d)^T dK/dd with K = v^T M(d) v / 2,
     M(d) from the NumPy quadrature, d-derivatives by 4th-order central FD. The identity holds section by
     section, hence for any quadrature rule: the NumPy M uses the element's 5-point rule, so the check is
@@ -198,9 +197,9 @@ def test_euler_lagrange_of_kinetic_energy(rng):
     for phi in [0.0, 0.3, 1.0, 1.5]:
         d = bent(rng, length, phi)
         v, a = rng.normal(size=12), rng.normal(size=12)
-        f, _, _ = run_inertia(d, length, mcs, v, a)
+        f, _, _ = run_inertia(device, d, length, mcs, v, a)
 
-        def dmass(direction):
+        def dmass(direction, d=d):
             ms = [mass_numpy(d + t * direction, length, mcs, n=5) for t in (-2 * h, -h, h, 2 * h)]
             return (ms[0] - 8 * ms[1] + 8 * ms[2] - ms[3]) / (12 * h)
 

@@ -4,20 +4,20 @@ import math
 
 import numpy as np
 import pytest
+from harness import Evaluator
 
 from flexwarp import se3np
 from flexwarp.builder import SceneBuilder
+from flexwarp.references import bend45_poses
 from flexwarp.sections import Material, Section
 from flexwarp.solver import solve_static
-from flexwarp.references import bend45_poses
-from harness import Evaluator
 
 
-def test_internal_forces_invariant_under_rigid_motion(rng):
+def test_internal_forces_invariant_under_rigid_motion(rng, device):
     b = SceneBuilder(gravity=(0, 0, 0))
     sec = Section.rectangle(0.05, 0.08)
     b.add_beam((0, 0, 0), (1.0, 0.3, -0.2), 3, sec, Material(2e9, 0.3, 1000.0))
-    model, state = b.finalize()
+    model, state = b.finalize(device=device)
     ev = Evaluator(model, state)
     pose = np.array(b.node_pose)
     for i in range(len(pose)):
@@ -53,12 +53,12 @@ def cantilever(elements, length, stiffness, poses=None):
 
 
 @pytest.mark.parametrize("elements", [3, 4, 10])
-def test_rollup_into_full_circle_is_exact(elements):
+def test_rollup_into_full_circle_is_exact(elements, device):
     length, ei = 10.0, 100.0
     k = np.diag([1e4, 1e4, 1e4, 100.0, ei, ei])
     b, beam = cantilever(elements, length, k)
     b.add_load(beam.last, moment=(0, 0, 2 * math.pi * ei / length))
-    model, state = b.finalize()
+    model, state = b.finalize(device=device)
     solve_static(model, state, load_steps=16, max_rotation=0.3)
     pose = state.pose.numpy()[0]
     tip = pose[beam.last]
@@ -78,13 +78,13 @@ BEND45 = {
 
 
 @pytest.mark.parametrize("elements", [8, 16])
-def test_45_degree_bend_matches_published_tip_positions(elements):
+def test_45_degree_bend_matches_published_tip_positions(elements, device):
     e, g = 1e7, 0.5e7
     k = np.diag([e, g * 5 / 6, g * 5 / 6, g * 0.141, e / 12, e / 12])
     for load, ref in BEND45[elements].items():
         b, beam = cantilever(elements, None, k, poses=bend45_poses(elements))
         b.add_load(beam.last, force=(0, 0, load))
-        model, state = b.finalize()
+        model, state = b.finalize(device=device)
         solve_static(model, state, load_steps=10, max_rotation=0.3)
         tip = state.pose.numpy()[0, beam.last, :3, 3]
         np.testing.assert_allclose(tip, ref, atol=0.011)

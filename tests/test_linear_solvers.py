@@ -6,6 +6,7 @@ import warp as wp
 
 from flexwarp import se3np
 from flexwarp.builder import SceneBuilder
+from flexwarp.kernels.lie import mat66d
 from flexwarp.sections import Material, Section
 from flexwarp.solver import GeneralizedAlpha, SolverOptions, Workspace, assemble, elimination_plan, linear_solve
 
@@ -49,23 +50,23 @@ def ring_scene(rng):
     n0 = b.add_node(se3np.make(np.eye(3), [0, 0, 0]))
     beam1 = b.add_beam((0, 0, 0), (1, 0, 0), 2, SEC, MAT, start_node=n0)
     beam2 = b.add_beam((1, 0, 0), (2, 0, 0), 2, SEC, MAT, start_node=beam1.last)
-    beam3 = b.add_beam((2, 0, 0), (3, 0, 0), 1, SEC, MAT, start_node=beam2.last, end_node=n0)
+    b.add_beam((2, 0, 0), (3, 0, 0), 1, SEC, MAT, start_node=beam2.last, end_node=n0)
     b.add_joint("rigid", None, n0, position=(0, 0, 0))
     return b
 
 
-def random_system(builder, rng, batch=3):
-    model, state = builder.finalize(batch=batch)
+def random_system(builder, rng, device, batch=3):
+    model, state = builder.finalize(batch=batch, device=device)
     ws = Workspace(model)
     ws.active.fill_(1)
     pose = np.array([[h @ se3np.exp(rng.normal(size=6) * 0.02) for h in builder.node_pose] for _ in range(batch)])
-    p = wp.array(pose, dtype=wp.mat44d)
+    p = wp.array(pose, dtype=wp.mat44d, device=device)
     nq = model.nq
-    v = wp.array(rng.normal(size=(batch, nq)), dtype=wp.float64)
-    a = wp.array(rng.normal(size=(batch, nq)), dtype=wp.float64)
-    lam = wp.array(rng.normal(size=(batch, max(model.nc, 1))), dtype=wp.float64)
-    q = wp.array(rng.normal(size=(batch, max(model.n_jcoord, 1))) * 0.1, dtype=wp.float64)
-    tan = wp.array(np.tile(np.eye(6), (batch, model.n_node, 1, 1)), dtype=wp.types.matrix((6, 6), wp.float64))
+    v = wp.array(rng.normal(size=(batch, nq)), dtype=wp.float64, device=device)
+    a = wp.array(rng.normal(size=(batch, nq)), dtype=wp.float64, device=device)
+    lam = wp.array(rng.normal(size=(batch, max(model.nc, 1))), dtype=wp.float64, device=device)
+    q = wp.array(rng.normal(size=(batch, max(model.n_jcoord, 1))) * 0.1, dtype=wp.float64, device=device)
+    tan = wp.array(np.tile(np.eye(6), (batch, model.n_node, 1, 1)), dtype=mat66d, device=device)
     h = 1e-2
     assemble(model, ws, state, p, tan, q, v, a, lam, 0.25 * h * h, 0.25 * h * h, 1.3, 0.25 * h * h * 20, time_offset=h)
     return model, ws
@@ -83,9 +84,9 @@ def solve_both(model, ws):
 
 
 @pytest.mark.parametrize("scene", [tree_scene, loop_scene])
-def test_structured_solve_matches_dense_reference(scene, rng):
+def test_structured_solve_matches_dense_reference(scene, rng, device):
     b = scene(rng)
-    model, ws = random_system(b, rng)
+    model, ws = random_system(b, rng, device)
     assert elimination_plan(model) is not None
     dense, structured, resid = solve_both(model, ws)
     assert np.abs(dense).max() > 0
@@ -93,18 +94,18 @@ def test_structured_solve_matches_dense_reference(scene, rng):
     assert ws.status.numpy().max() == 0
 
 
-def test_serial_two_link_chain_matches_dense(rng):
+def test_serial_two_link_chain_matches_dense(rng, device):
     from flexwarp.scenes import two_link
 
     for model_name in ("RR", "RF", "FR", "FF"):
-        model, ws = random_system(two_link(model=model_name, elements=5)[0], rng, batch=2)
+        model, ws = random_system(two_link(model=model_name, elements=5)[0], rng, device, batch=2)
         dense, structured, _ = solve_both(model, ws)
         np.testing.assert_allclose(structured, dense, atol=1e-9 * np.abs(dense).max(), rtol=0)
 
 
-def test_cycle_of_beam_elements_falls_back_to_dense(rng):
+def test_cycle_of_beam_elements_falls_back_to_dense(rng, device):
     b = ring_scene(rng)
-    model, state = b.finalize()
+    model, state = b.finalize(device=device)
     assert elimination_plan(model) is None
     sim = GeneralizedAlpha(model, SolverOptions(dt=1e-2))
     sim.initialize(state)
@@ -114,13 +115,13 @@ def test_cycle_of_beam_elements_falls_back_to_dense(rng):
     assert sim.ws.mat is not None  # the dense path was used
 
 
-def test_trajectories_agree_between_solvers():
+def test_trajectories_agree_between_solvers(device):
     from flexwarp.scenes import tip_positions, two_link
 
     tips = {}
     for method in ("dense", "structured"):
         b, hd = two_link(model="FF", elements=3)
-        model, state = b.finalize(batch=2)
+        model, state = b.finalize(batch=2, device=device)
         sim = GeneralizedAlpha(model, SolverOptions(dt=1e-2, linear_solver=method))
         sim.initialize(state)
         for _ in range(50):

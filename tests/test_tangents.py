@@ -2,11 +2,12 @@
 every joint type, driven joints), at random configurations."""
 import numpy as np
 import pytest
+from harness import Evaluator, config_jacobian_fd, vector_jacobian_fd
 
 from flexwarp import se3np
 from flexwarp.builder import Drive, SceneBuilder
+from flexwarp.kernels.codes import JointType
 from flexwarp.sections import Material, Section
-from harness import Evaluator, config_jacobian_fd, vector_jacobian_fd
 
 MAT = Material(E=2.0e7, nu=0.3, rho=1000.0)
 SEC = Section.rectangle(0.05, 0.08)
@@ -21,16 +22,17 @@ def jittered_state(builder, model, rng, pose_scale=0.05, rot_scale=0.3):
 
 
 def scene_all_joints(kind, driven=False, inertia="lumped"):
-    # the consistent gravity load's tangent leaves out dQ/dd (quasi-Newton, kernels/consistent_gravity.py): no gravity there;
-    # test_consistent_gravity_is_exact_for_free_fall checks that load
+    # the consistent gravity load's tangent leaves out dQ/dd (quasi-Newton, kernels/consistent_gravity.py): no
+    # gravity there; test_consistent_gravity_is_exact_for_free_fall checks that load
     gravity = (0.3, -1.0, -9.81) if inertia == "lumped" else (0.0, 0.0, 0.0)
     b = SceneBuilder(gravity=gravity, inertia=inertia)
     beam = b.add_beam((0, 0, 0), (1.0, 0.2, 0.1), 2, SEC, MAT, name="beam")
-    body = b.add_body(2.0, [0.1, 0.2, 0.3], position=(1.3, 0.3, 0.2), rotation=se3np.so3_exp(np.array([0.2, -0.1, 0.4])))
+    body = b.add_body(2.0, [0.1, 0.2, 0.3], position=(1.3, 0.3, 0.2),
+                      rotation=se3np.so3_exp(np.array([0.2, -0.1, 0.4])))
     b.add_mass(beam.nodes[1], 0.7, [0.01, 0.02, 0.03], offset=(0.05, -0.02, 0.03))
     b.add_load(beam.last, force=(1.0, -2.0, 3.0), moment=(0.5, 0.2, -0.3))
     b.add_joint("spherical", None, beam.first, position=(0, 0, 0))
-    k = {"rigid": 0, "revolute": 1, "prismatic": 1, "screw": 1, "cylindrical": 2, "planar": 3, "spherical": 3}[kind]
+    k = JointType.from_label(kind).ncoord
     drive = Drive.sine(0.4, 2.0, 0.3) if driven and k else None
     b.add_joint(kind, beam.last, body, position=(1.15, 0.25, 0.15), axis=(0.2, 0.3, 1.0), pitch=0.05, drive=drive,
                 damping=0.7)
@@ -44,9 +46,9 @@ def scene_all_joints(kind, driven=False, inertia="lumped"):
      ("spherical", False, "lumped"), ("revolute", True, "lumped"), ("cylindrical", True, "lumped"),
      ("screw", False, "consistent")],
 )
-def test_assembled_tangents_match_finite_differences(kind, driven, inertia, rng):
+def test_assembled_tangents_match_finite_differences(kind, driven, inertia, rng, device):
     b = scene_all_joints(kind, driven, inertia)
-    model, state = b.finalize()
+    model, state = b.finalize(device=device)
     ev = Evaluator(model, state)
     pose, q = jittered_state(b, model, rng)
     nq, nc = model.nq, model.nc
@@ -73,11 +75,11 @@ def test_assembled_tangents_match_finite_differences(kind, driven, inertia, rng)
     assert np.abs(mat).max() > 0 and np.abs(fd_v).max() > 0
 
 
-def test_driven_joint_time_derivative(rng):
+def test_driven_joint_time_derivative(rng, device):
     """The acceleration-level constraint used for consistent initial conditions equals the second time
     derivative of Phi along the motion (d2/dt2 of Phi(H exp(t v), q(t)) at fixed vdot = 0)."""
     b = scene_all_joints("revolute", driven=True)
-    model, state = b.finalize()
+    model, state = b.finalize(device=device)
     ev = Evaluator(model, state)
     pose, q = jittered_state(b, model, rng)
     v = rng.normal(size=model.nq) * 0.5
@@ -112,13 +114,13 @@ def _acc_level(ev, pose, q, v):
 
 
 @pytest.mark.parametrize("inertia", ["lumped", "consistent"])
-def test_consistent_gravity_is_exact_for_free_fall(inertia):
+def test_consistent_gravity_is_exact_for_free_fall(inertia, device):
     """A beam on a vertical prismatic joint falls freely: every node accelerates at g with no rotation and the
     joint carries no load (a lumped load with a consistent mass would spin the nodes)."""
     b = SceneBuilder(gravity=(0.0, 0.0, -9.81), inertia=inertia)
     beam = b.add_beam((0, 0, 0), (1.2, 0.3, 0.0), 3, SEC, MAT)
     b.add_joint("prismatic", None, beam.first, position=(0, 0, 0), axis=(0, 0, 1))
-    model, state = b.finalize()
+    model, state = b.finalize(device=device)
     from flexwarp.solver import GeneralizedAlpha, SolverOptions
 
     sim = GeneralizedAlpha(model, SolverOptions(dt=1e-2))
