@@ -1,5 +1,5 @@
 """Prescribed joint motion q(t), qdot(t), qddot(t) in NumPy: the host twin of the kernel's drive law
-(kernels/joints.py `drive_eval`, formulation Sec. 4.4), tested against it (tests/test_drive_law.py).
+(kernels/drive_law.py `drive_eval`, formulation Sec. 4.4), tested against it (tests/test_drive_law.py).
 
 params = (q0, amplitude, duration or rate, phase), as stored in Model.drive_params.
 """
