@@ -8,7 +8,7 @@ import contextlib
 import numpy as np
 
 from flexwarp.drive_law import drive_law
-from flexwarp.kernels.codes import DriveKind, status_text
+from flexwarp.kernels.codes import status_text
 from flexwarp.studies.sweep.config import SweepConfig
 from flexwarp.studies.sweep.metrics import rigid_tip, series_metrics
 from flexwarp.studies.sweep.sampling import sample_values
@@ -39,29 +39,6 @@ class Job:
         return simulate_chunk(self.config, ids, self.values[ids], device=device, chunk_index=c, lock=lock, stop=stop)
 
 
-def _static_initialize(specs, state, device):
-    """Static equilibrium under gravity with the elbow held at its initial angle (with vertical joint axes the
-    elbow needs no torque, so this is the true equilibrium; a passive elbow would make statics singular).
-
-    The elbow is held by a static twin of the batch whose elbow has a zero-amplitude rest-to-rest drive; to be
-    replaced by flexwarp.solver.solve_static(model, state, hold=[joint2]) once the solver holds joints itself."""
-    from flexwarp.builder import finalize_batch
-    from flexwarp.scenes import two_link
-    from flexwarp.solver import solve_static
-
-    builders = []
-    for s in specs:
-        b, hd = two_link(s)
-        j = b.joints[hd.joint2]
-        j.drive = DriveKind.REST_TO_REST
-        j.drive_params = np.array([[j.q0[0], 0.0, 1.0, 0.0], [0, 0, 0, 0], [0, 0, 0, 0]], dtype=np.float64)
-        builders.append(b)
-    ms, ss = finalize_batch(builders, device=device)
-    solve_static(ms, ss, load_steps=2)
-    state.pose.assign(ss.pose)
-    state.lam.assign(ss.lam)
-
-
 class _Recorder:
     """Time series of a batch: tip (K, B, 3) [m], elbow angle (K, B) [rad], joint-1 torque (K, B) [N m]."""
 
@@ -81,18 +58,20 @@ class _Recorder:
         self.torque[k] = -state.lam.numpy()[:, self.row5]
 
 
-def _run_batch(config: SweepConfig, builders, specs, rec: _Recorder, device, lock, stop):
+def _run_batch(config: SweepConfig, builders, rec: _Recorder, device, lock, stop):
     """Runs the batch to t_end, recording every step; returns the final State. lock: the local workers'
     set-up lock (set-up, initialisation and first step exclusive, later steps shared); stop: threading.Event."""
     from flexwarp.builder import finalize_batch
-    from flexwarp.solver import GeneralizedAlpha, SolverOptions
+    from flexwarp.solver import GeneralizedAlpha, SolverOptions, solve_static
 
     exclusive = lock.exclusive if lock is not None else contextlib.nullcontext
     shared = lock.shared if lock is not None else contextlib.nullcontext
     with exclusive():
         model, state = finalize_batch(builders, device=device)
         if config.static_init:
-            _static_initialize(specs, state, device)
+            # static equilibrium under gravity with the elbow held at its initial angle (with vertical joint axes
+            # the elbow needs no torque, so this is the true equilibrium; a free elbow makes statics singular)
+            solve_static(model, state, load_steps=2, hold=[rec.handles.joint2])
         sim = GeneralizedAlpha(model, SolverOptions(dt=config.dt, rho_inf=config.rho_inf, max_iter=config.max_iter))
         sim.initialize(state)
         rec(0, state)
@@ -121,7 +100,7 @@ def simulate_chunk(config: SweepConfig, sample_ids, values, device="cpu", chunk_
     hd = built[0][1]
     ns = config.n_steps
     rec = _Recorder(ns, len(specs), hd)
-    state = _run_batch(config, builders, specs, rec, device, lock, stop)
+    state = _run_batch(config, builders, rec, device, lock, stop)
     status = state.status.numpy()
     fail_time = state.fail_time.numpy()
     t = np.arange(ns + 1) * config.dt
