@@ -62,7 +62,7 @@ class ManipulatorEnv(VectorEnv):
       reward_fn: callable(terms, action) -> (B,) tensor (flexwarp.envs.rewards), or None for the default reward.
       max_episode_steps: time limit (truncation) in env steps.
       init_noise: initial joint angles drawn uniformly in [-init_noise, init_noise] (needs scene.pose_fn).
-      settle: start episodes from static equilibrium under gravity (needs scene.static_builder).
+      settle: start episodes from static equilibrium under gravity (for scenes with scene.settle).
       success_radius: terminate an episode once the tip is this close to the target (None: never).
       state_bound: an instance whose |observation| exceeds it is treated as diverged.
       deflection_weight, action_weight, failure_penalty: weights of the default reward.
@@ -172,11 +172,10 @@ class ManipulatorEnv(VectorEnv):
     def _make_template(self, settle):
         """The initial state (static under gravity if settle, consistent accelerations): the reset template."""
         sc = self.scene
-        self.settle = bool(settle and sc.static_builder is not None)
+        self.settle = bool(settle and sc.settle)
         self._settler = None
         if self.settle:
-            self._settler = StaticSettler(sc.static_builder, self._coord_joint, self.model.n_node,
-                                          self.model.n_joint, sc.pose_fn, self.wp_device)
+            self._settler = StaticSettler(sc.builder, self.njc, sc.pose_fn, self.wp_device)
             q_zero = torch.zeros((1, self.njc), dtype=torch.float64, device=self.device)
             self._pose.copy_(self._settler.poses(q_zero).expand_as(self._pose))
         self.sim.initialize(self.state)

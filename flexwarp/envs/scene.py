@@ -22,9 +22,9 @@ class ManipulatorScene:
       rigid_tip: q (B, njc) tensor -> (B, 3) tip of the rigid mechanism (for the deflection; None: zero).
       pose_fn: q (k, njc) tensor -> (k, nn, 4, 4) undeformed node poses at joint coordinates q (needed for
         random initial joint angles, `init_noise`); None: initial joint angles are not randomized.
-      static_builder: the same scene with every passive coordinate of `builder` driven by Drive.target; with
-        `settle`, each episode starts from the static equilibrium under gravity at its initial joint angles
-        (solve_static of this twin, started from pose_fn(q)), so that it starts at rest without a transient.
+      settle: the scene can start episodes in static equilibrium under gravity at their initial joint angles
+        (solve_static with the passive coordinates held, started from pose_fn(q)), so that they start at rest
+        without a transient (the env's `settle` option).
       target_radius, target_z: the default target sampler draws targets uniformly in radius and angle in the
         annulus [target_radius[0], target_radius[1]] about the z axis, in the plane z = target_z.
       position_limit: default limit of position targets [rad or m].
@@ -36,7 +36,7 @@ class ManipulatorScene:
     actuated: Sequence[int] | None = None
     rigid_tip: Callable | None = None
     pose_fn: Callable | None = None
-    static_builder: SceneBuilder | None = None
+    settle: bool = False
     target_radius: tuple = (0.5, 2.5)
     target_z: float = 0.0
     position_limit: float = math.pi

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from flexwarp.builder import Drive, SceneBuilder
+from flexwarp.builder import SceneBuilder
 from flexwarp.envs.manipulator_env import ManipulatorEnv
 from flexwarp.envs.scene import ManipulatorScene
 from flexwarp.errors import InputError
@@ -13,8 +13,8 @@ from flexwarp.scenes import TWO_LINK_MODELS, TwoLinkSpec, rigid_tube_link
 from flexwarp.sections import Section
 
 
-def _two_link_builder(spec: TwoLinkSpec, held: bool):
-    """Geometry of flexwarp.scenes.two_link; both joints passive (held: both driven by Drive.target).
+def _two_link_builder(spec: TwoLinkSpec):
+    """Geometry of flexwarp.scenes.two_link; both joints passive.
     Returns (builder, link-1 nodes, link-2 nodes, tip node, tip offset)."""
     sec = Section.tube(spec.d_outer, spec.d_inner, spec.material.nu)
     b = SceneBuilder(gravity=spec.gravity, inertia=spec.inertia)
@@ -31,11 +31,9 @@ def _two_link_builder(spec: TwoLinkSpec, held: bool):
         tip, off = n2[-1], np.zeros(3)
     if spec.payload > 0:
         b.add_mass(tip, spec.payload, offset=off)
-    drive = Drive.target(0.0) if held else None
-    damp = 0.0 if held else spec.joint_damping
-    b.add_joint("revolute", None, n1[0], position=(0, 0, 0), axis=(0, 0, 1), drive=drive, damping=damp, name="joint1")
-    b.add_joint("revolute", n1[-1], n2[0], position=(l1, 0, 0), axis=(0, 0, 1), drive=drive, damping=damp,
-                name="joint2")
+    damp = spec.joint_damping
+    b.add_joint("revolute", None, n1[0], position=(0, 0, 0), axis=(0, 0, 1), damping=damp, name="joint1")
+    b.add_joint("revolute", n1[-1], n2[0], position=(l1, 0, 0), axis=(0, 0, 1), damping=damp, name="joint2")
     return b, n1, n2, tip, off
 
 
@@ -75,18 +73,17 @@ def _two_link_kinematics(base_poses: np.ndarray, link1_nodes, link2_nodes, l1: f
 def two_link_scene(spec: TwoLinkSpec | None = None, **kw) -> ManipulatorScene:
     """The seed two-link arm (geometry of flexwarp.scenes.two_link: links along +x, joint axes z, gravity -z)
     with BOTH joints passive, so that State.joint_force drives them (spec.joint_damping acts on both; the
-    drive fields of the spec are ignored). Includes the held twin for settling and the rigid kinematics."""
+    drive fields of the spec are ignored). Settles under gravity (scene.settle) and includes the rigid kinematics."""
     spec = spec or TwoLinkSpec(**kw)
     if spec.model not in TWO_LINK_MODELS:
         raise InputError(f"model must be one of {TWO_LINK_MODELS}, got {spec.model!r}")
     if not (isinstance(spec.elements, int) and spec.elements >= 1):
         raise InputError(f"elements must be an integer >= 1, got {spec.elements!r}")
-    b, n1, n2, tip, off = _two_link_builder(spec, held=False)
-    held = _two_link_builder(spec, held=True)[0]
+    b, n1, n2, tip, off = _two_link_builder(spec)
     l1, l2 = spec.length1, spec.length2
     pose_fn, rigid_tip = _two_link_kinematics(np.array(b.node_pose), n1, n2, l1, l2)
     reach = l1 + l2
-    return ManipulatorScene(b, tip_node=tip, tip_offset=off, rigid_tip=rigid_tip, pose_fn=pose_fn, static_builder=held,
+    return ManipulatorScene(b, tip_node=tip, tip_offset=off, rigid_tip=rigid_tip, pose_fn=pose_fn, settle=True,
                             target_radius=(max(abs(l1 - l2), 0.15 * reach) + 0.05 * reach, 0.9 * reach))
 
 
