@@ -9,7 +9,7 @@ from flexwarp import se3np
 from flexwarp.builder import SceneBuilder
 from flexwarp.sections import Material, Section
 from flexwarp.solver import solve_static
-from flexwarp.references import bend45_poses
+from flexwarp.verify.references import bend45_poses
 from harness import Evaluator
 
 

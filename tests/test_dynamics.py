@@ -8,7 +8,7 @@ from flexwarp.builder import SceneBuilder, finalize_batch
 from flexwarp.scenes import TwoLinkSpec, tip_positions, two_link
 from flexwarp.sections import Section
 from flexwarp.solver import GeneralizedAlpha, SolverOptions
-from flexwarp.references import four_bar_builder, rr_reference
+from flexwarp.verify.references import four_bar_builder, rr_reference
 from harness import Evaluator
 
 

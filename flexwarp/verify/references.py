@@ -13,10 +13,12 @@ from flexwarp.scenes import TwoLinkSpec
 from flexwarp.sections import Material, Section
 
 
-def rr_reference(t_eval, spec=TwoLinkSpec()):
-    """Needs scipy (a test/bench extra). Planar minimal-coordinate ODE of the rigid RR arm with q1 = t - sin t (formulation Sec. 6.6)."""
+def rr_reference(t_eval, spec=None):
+    """Planar minimal-coordinate ODE of the rigid RR arm with q1 = t - sin t (formulation Sec. 6.6): elbow angle at
+    t_eval (DOP853, rtol 1e-12). Needs scipy (a test/bench extra)."""
     from scipy.integrate import solve_ivp
 
+    spec = spec or TwoLinkSpec()
     sec = Section.tube(spec.d_outer, spec.d_inner)
     m2 = spec.material.rho * sec.A * spec.length2
     l1, l2 = spec.length1, spec.length2
@@ -43,9 +45,9 @@ def four_bar_builder(rate=2.0):
     a, d = np.zeros(3), np.array([0.30, 0, 0])
     bpt = np.array([0, 0.10, 0])
     # C from |C - B| = 0.30, |C - D| = 0.25 (upper branch)
-    l, r1, r2 = np.linalg.norm(d - bpt), 0.30, 0.25
-    x = (r1**2 - r2**2 + l**2) / (2 * l)
-    e = (d - bpt) / l
+    dist, r1, r2 = np.linalg.norm(d - bpt), 0.30, 0.25
+    x = (r1**2 - r2**2 + dist**2) / (2 * dist)
+    e = (d - bpt) / dist
     cpt = bpt + x * e + math.sqrt(r1**2 - x**2) * np.array([-e[1], e[0], 0])
     b = SceneBuilder(gravity=(0, -9.81, 0))
 
