@@ -24,9 +24,18 @@ def main(argv=None) -> int:
     p.add_argument("--device", default="cpu", help="Warp device (default: %(default)s)")
     a = p.parse_args(argv)
 
+    from flexwarp.runtime import init_warp
+
+    init_warp()
+    import time
+
+    import warp as wp
+
     from flexwarp.errors import InputError
     from flexwarp.io.atomic import check_writable, write_text
-    from flexwarp.runtime import init_warp
+    from flexwarp.provenance import device_name, git_commit
+    from flexwarp.verify import stability_report
+    from flexwarp.verify.stability_chart import chart
 
     try:
         for path, what in ((a.png, "--png"), (a.out, "--out")):
@@ -35,14 +44,6 @@ def main(argv=None) -> int:
     except InputError as e:
         print(f"stability: {e}", file=sys.stderr)
         return 2
-    init_warp()
-    import time
-
-    import warp as wp
-
-    from flexwarp.provenance import device_name, git_commit
-    from flexwarp.verify import stability_report
-    from flexwarp.verify.stability_chart import chart
 
     head = (f"### stability: device {device_name(a.device)}, commit {git_commit()}, warp {wp.__version__}, "
             f"{stability_report.settings(a.quick)}, {time.strftime('%Y-%m-%d')}")

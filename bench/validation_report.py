@@ -24,9 +24,15 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     out = DOCS if a.write_docs else a.out
 
+    from flexwarp.runtime import init_warp
+
+    init_warp()
+    import warp as wp
+
     from flexwarp.errors import InputError
     from flexwarp.io.atomic import check_writable
-    from flexwarp.runtime import init_warp
+    from flexwarp.provenance import device_name, git_commit
+    from flexwarp.verify import validation_report as vr
 
     try:
         if out != "-":
@@ -34,11 +40,6 @@ def main(argv=None) -> int:
     except InputError as e:
         print(f"validation_report: {e}", file=sys.stderr)
         return 2
-    init_warp()
-    import warp as wp
-
-    from flexwarp.provenance import device_name, git_commit
-    from flexwarp.verify import validation_report as vr
 
     commit, dev = git_commit(), device_name(a.device)
     print(f"validation report: device {dev}, commit {commit}, warp {wp.__version__}, {vr.SETTINGS}", file=sys.stderr)

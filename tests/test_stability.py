@@ -1,6 +1,9 @@
 """Stability where methods fail: each test asserts that a weak method fails on a problem and that flexwarp's method
 survives it (experiments in flexwarp/verify/stability_cases.py; bench/stability.py charts and tabulates them)."""
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -168,3 +171,13 @@ def test_planar_joint_spins_through_many_turns(device):
         errs.append(np.linalg.norm(state.positions[0, 0] - vel * t_end)
                     + abs(np.remainder(ang - omega * t_end + np.pi, 2 * np.pi) - np.pi))
     assert errs[0] < 5e-3 and 3.5 < errs[0] / errs[1] < 4.5, errs  # measured 2.0e-3, ratio 4.0
+
+
+def test_bench_script_refuses_an_unwritable_output_before_running(tmp_path):
+    """bench/stability.py imports the package and checks --out and --png before minutes of experiments."""
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    script = Path(__file__).resolve().parent.parent / "bench" / "stability.py"
+    res = subprocess.run([sys.executable, str(script), "--png", str(blocker / "x.png")], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 2 and "--png" in res.stderr and "Traceback" not in res.stderr

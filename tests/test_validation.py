@@ -2,6 +2,8 @@
 (`python bench/validation_report.py --write-docs`) and test_validation_doc_matches_the_code checks it is current."""
 import math
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +12,9 @@ import pytest
 from flexwarp.verify import validation_cases as vr
 from flexwarp.verify import validation_report as report
 
-DOC = Path(__file__).resolve().parent.parent / "docs" / "validation.md"
+ROOT = Path(__file__).resolve().parent.parent
+DOC = ROOT / "docs" / "validation.md"
+BENCH = ROOT / "bench" / "validation_report.py"
 
 
 def test_rollup_into_a_circle_is_exact(device):
@@ -156,12 +160,27 @@ def test_number_comparison_is_at_the_printed_precision():
     assert mismatches("| a | 1.00 |", "| a | 1.02 |") and mismatches("| a | 1.00 |", "| b | 1.00 |")
 
 
-def test_validation_doc_matches_the_code(device):
-    """Reruns every case of docs/validation.md (about 10 s on a 2-core CPU) and compares each printed number."""
+def test_validation_doc_matches_the_code(device, tmp_path):
+    """Reruns every case of docs/validation.md through the bench script (about 10 s on a 2-core CPU) and compares
+    each printed number."""
     assert DOC.exists(), "docs/validation.md is missing: python bench/validation_report.py --write-docs"
     doc = DOC.read_text()
     assert report.HEADER_MARK in doc
-    fresh = report.render(report.compute(device), report.header("-", "-", "-"))
+    out = tmp_path / "validation.md"
+    res = subprocess.run([sys.executable, str(BENCH), "--out", str(out), "--device", device], capture_output=True,
+                         text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    fresh = out.read_text()
+    assert report.HEADER_MARK in fresh and f"device {device}" in fresh
     bad = mismatches(doc, fresh)
     assert not bad, ("docs/validation.md no longer matches the code; regenerate it with "
                      "`python bench/validation_report.py --write-docs`:\n" + "\n".join(bad[:10]))
+
+
+def test_bench_script_refuses_an_unwritable_output_before_running(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    res = subprocess.run([sys.executable, str(BENCH), "--out", str(blocker / "x.md")], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 2 and "--out" in res.stderr and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
