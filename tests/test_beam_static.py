@@ -8,9 +8,9 @@ from harness import Evaluator
 
 from flexwarp import se3np
 from flexwarp.builder import SceneBuilder
-from flexwarp.references import bend45_poses
 from flexwarp.sections import Material, Section
 from flexwarp.solver import solve_static
+from flexwarp.verify.references import bend45_poses
 
 
 def test_internal_forces_invariant_under_rigid_motion(rng, device):

@@ -6,10 +6,10 @@ import numpy as np
 from harness import Evaluator
 
 from flexwarp.builder import SceneBuilder, finalize_batch
-from flexwarp.references import four_bar_builder, rr_reference
 from flexwarp.scenes import TwoLinkSpec, tip_positions, two_link
 from flexwarp.sections import Section
 from flexwarp.solver import GeneralizedAlpha, SolverOptions
+from flexwarp.verify.references import four_bar_builder, rr_reference
 
 
 def test_reference_ode_reproduces_formulation_values():
