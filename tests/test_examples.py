@@ -9,7 +9,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
 SCENES = sorted((ROOT / "examples" / "scenes").glob("*.toml"))
-QUICK_PENDING = {"rl_rollout.py": "--quick is being added by helper F"}
+QUICK_PENDING: dict = {}
 """Examples that do not accept --quick yet: expected to fail (strict: the entry must go once they do)."""
 T_END = 0.05  # s of simulated time per scene
 
