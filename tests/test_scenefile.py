@@ -13,10 +13,12 @@ from hypothesis import strategies as st
 
 from flexwarp import cli
 from flexwarp.errors import InputError
-from flexwarp.scenefile import constraint_jacobian, load_scene, run_scene
+from flexwarp.io.mechanism_checks import constraint_jacobian
+from flexwarp.io.scene_loader import load_scene
+from flexwarp.studies.scene_run import run_scene
 from flexwarp.scenes import two_link
 from flexwarp.solver import GeneralizedAlpha, SolverOptions, Workspace, assemble, dense_matrix
-from flexwarp.urdf import load_urdf
+from flexwarp.io.urdf import load_urdf
 from flexwarp.sections import Section
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -559,7 +561,7 @@ def test_urdf_origins_axes_and_inertial_frames(tmp_path):
 
 def test_usd_export_round_trips_the_node_motion(tmp_path):
     from flexwarp.cli import main as cli_main
-    from flexwarp.usd import read_usda_transforms
+    from flexwarp.io.usd import read_usda_transforms
 
     run, png, usd = tmp_path / "r.npz", tmp_path / "r.png", tmp_path / "r.usda"
     scene = Path(__file__).resolve().parents[1] / "examples" / "scenes" / "four_bar.toml"

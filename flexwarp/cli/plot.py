@@ -1,16 +1,74 @@
-"""flexwarp plot: plot a run file. (Temporary adapter to the legacy parser; replaced by the command's own arguments.)"""
+"""flexwarp plot: figures of any .npz output of the project (flexwarp.plots.run_plots)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from flexwarp.cli import EXIT_OK
+from flexwarp.cli.run import nonneg_int, positive_int
+from flexwarp.errors import InputError
+
 NAME = "plot"
-HELP = "plot a run file"
+HELP = "plot a run file, a checkpoint or a two-link .npz"
+DESCRIPTION = """Trajectory plot (PNG), animation (GIF) and USD export of an output of the project: a run file of
+`flexwarp run --out`, a checkpoint of `flexwarp run --checkpoint`, or a `flexwarp two-link --out` file.
 
+  flexwarp plot run.npz --out tip.png --animate four_bar.gif
+  flexwarp plot ck.npz                    # writes ck.png: the recording so far
+  flexwarp plot ff10.npz --out ff10.png   # a two-link run: its tip
 
-PASSTHROUGH = True  # the legacy parser reads the arguments
+Exit codes: 0 ok, 2 bad input."""
 
 
 def add_arguments(p):
-    pass
+    p.add_argument("output", help="a .npz written by `flexwarp run --out`, `flexwarp run --checkpoint` or "
+                                  "`flexwarp two-link --out`")
+    p.add_argument("--out", help="PNG of the recorded frames' x, y, z against t and their paths (default: the input "
+                                 "file name with .png)")
+    p.add_argument("--animate", help="GIF of the mechanism, instance 0 (run files and checkpoints; default: none)")
+    p.add_argument("--instance", type=nonneg_int, default=0, help="instance drawn bold in the PNG")
+    p.add_argument("--fps", type=positive_int, default=20, help="frames per second of the GIF")
+    p.add_argument("--max-frames", type=positive_int, default=120, help="frames of the GIF (the run is subsampled)")
+    p.add_argument("--usd", help="USDA file of every node's motion, instance 0, for 3D viewers (run files and "
+                                 "checkpoints; default: none)")
+
+
+def _outputs(args) -> dict:
+    """Option -> path of every file this call writes, checked before anything is drawn."""
+    from flexwarp.io.atomic import check_writable, remove_stale_temps
+
+    png = args.out or str(Path(args.output).with_suffix(".png"))
+    outs = {"--out": png, "--animate": args.animate, "--usd": args.usd}
+    outs = {k: v for k, v in outs.items() if v}
+    for option, path in outs.items():
+        if Path(path).resolve() == Path(args.output).resolve():
+            raise InputError(f"{option}: {path!r} is the input file; expected another file name")
+        check_writable(path, option)
+        remove_stale_temps(Path(path).parent)
+    return outs
 
 
 def run(args) -> int:
-    from flexwarp.scenefile import main_plot
+    from flexwarp.io.run_files import is_sweep_folder, read_output
+    from flexwarp.plots.run_plots import animate_run, plot_run
 
-    return main_plot(args.passthrough)
+    if is_sweep_folder(args.output):
+        raise InputError(f"{args.output!r} is a sweep folder: its report is written by `flexwarp sweep` (in "
+                         f"{args.output}/report); expected a .npz file")
+    data = read_output(args.output)
+    for option, key in (("--usd", "draw_node_names"), ("--animate", "draw_elem_node")):
+        if getattr(args, option[2:]) and not ("pose0" in data and key in data):
+            raise InputError(f"{option}: {args.output!r} ({data['kind']} file) holds no node poses to draw; expected "
+                             "a run file or a checkpoint")
+    outs = _outputs(args)
+    plot_run(data, outs["--out"], args.instance)
+    msg = f"wrote {outs['--out']}"
+    if args.usd:
+        from flexwarp.io.usd import export_usda
+
+        export_usda(args.usd, data["t"], data["pose0"], data["draw_node_names"])
+        msg += f" and {args.usd}"
+    if args.animate:
+        n = animate_run(data, args.animate, fps=args.fps, max_frames=args.max_frames)
+        msg += f" and {args.animate} ({n} frames)"
+    print(msg)
+    return EXIT_OK

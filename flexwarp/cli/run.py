@@ -1,16 +1,155 @@
-"""flexwarp run: run a TOML scene file. (Temporary adapter to the legacy parser; replaced by the command's own arguments.)"""
+"""flexwarp run: simulate a TOML scene file and record its frames (flexwarp.studies.scene_run)."""
+from __future__ import annotations
+
+import argparse
+import math
+import shlex
+import time
+from pathlib import Path
+
+import numpy as np
+
+from flexwarp.cli import EXIT_FAILED, EXIT_OK
+
 NAME = "run"
-HELP = "run a TOML scene file"
+HELP = "simulate a TOML scene file and record its frames"
+DESCRIPTION = """Simulate --batch copies of a TOML scene file (docs/scene_format.md) and record the poses of its
+[record] frames.
+
+  flexwarp run examples/scenes/four_bar.toml --out run.npz --batch 8
+  flexwarp run arm.toml --t-end 60 --checkpoint ck.npz --checkpoint-every 500   # Ctrl-C keeps ck.npz
+  flexwarp run arm.toml --resume ck.npz --out run.npz       # t_end, dt, batch, device from the checkpoint
+
+Exit codes: 0 ok, 2 bad input, 3 an instance failed (the others ran on), 130 interrupted."""
 
 
-PASSTHROUGH = True  # the legacy parser reads the arguments
+def _number(text, what, ok, kind=float):
+    try:
+        v = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, got {text!r}") \
+            from None
+    if not (math.isfinite(v) and ok(v)):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+    return v
+
+
+def positive_float(text):
+    return _number(text, "a positive number", lambda v: v > 0)
+
+
+def nonneg_float(text):
+    return _number(text, "a number >= 0", lambda v: v >= 0)
+
+
+def positive_int(text):
+    return _number(text, "an integer >= 1", lambda v: v >= 1, int)
+
+
+def nonneg_int(text):
+    return _number(text, "an integer >= 0", lambda v: v >= 0, int)
 
 
 def add_arguments(p):
-    pass
+    p.add_argument("scene", help="scene file (.toml), see docs/scene_format.md")
+    p.add_argument("--out", help="output .npz: t (T,) [s], positions (B,T,F,3) [m], rotations (B,T,F,3,3), "
+                                 "status (B,), ... (default: not written)")
+    p.add_argument("--batch", type=positive_int, help="instances simulated together (default: 1, or the "
+                                                      "checkpoint's with --resume)")
+    p.add_argument("--device", help="Warp device: cpu, cuda:0, ... (default: cpu, or the checkpoint's with --resume)")
+    p.add_argument("--dt", type=positive_float, help="time step [s] (default: the scene's [solver] dt, or the "
+                                                     "checkpoint's with --resume)")
+    p.add_argument("--t-end", type=nonneg_float, help="end time [s] (default: the scene's [solver] t_end, or the "
+                                                      "checkpoint's with --resume)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--checkpoint", help="checkpoint .npz of the full state, written at the end, every "
+                                        "--checkpoint-every steps and on Ctrl-C (default: not written)")
+    p.add_argument("--checkpoint-every", type=nonneg_int, default=0,
+                   help="steps between checkpoints (0: only at the end and on Ctrl-C)")
+    p.add_argument("--resume", help="continue from this checkpoint: same scene and solver settings; dt, t_end, batch "
+                                    "and device default to the checkpoint's (default: start at t = 0)")
+
+
+def _prepare(args):
+    """Everything refused before the run starts: device, output paths (stale temporary files there removed)."""
+    from flexwarp.io.atomic import check_writable, remove_stale_temps
+    from flexwarp.io.devices import check_device
+    from flexwarp.io.run_files import read_checkpoint
+
+    device = args.device
+    if device is None and args.resume is not None:
+        device = str(read_checkpoint(args.resume)["device"])
+    device = check_device(device or "cpu")
+    for option, path in (("--out", args.out), ("--checkpoint", args.checkpoint)):
+        if path is not None:
+            check_writable(path, option)
+            remove_stale_temps(Path(path).parent)
+    if args.checkpoint_every and not args.checkpoint:
+        from flexwarp.errors import InputError
+
+        raise InputError("--checkpoint-every: expected --checkpoint FILE too (where the checkpoints go)")
+    return device
 
 
 def run(args) -> int:
-    from flexwarp.scenefile import main_run
+    from flexwarp.io.scene_loader import load_scene
+    from flexwarp.studies.scene_run import RunInterrupted, run_scene
 
-    return main_run(args.passthrough)
+    args.started = time.time()
+    device = _prepare(args)
+    scene = load_scene(args.scene)
+    try:
+        res = run_scene(scene, batch=args.batch, device=device, dt=args.dt, t_end=args.t_end,
+                        progress=not args.quiet, checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
+                        resume=args.resume)
+    except RunInterrupted as e:
+        args.stopped = e
+        raise
+    if args.out:
+        res.save(args.out)
+    print(res.summary())
+    for line in res.failure_lines():
+        print(line)
+    if args.out:
+        print(f"wrote {args.out}: positions {res.positions.shape}, rotations {res.rotations.shape}")
+    return EXIT_FAILED if res.failed else EXIT_OK
+
+
+def resume_command(args, checkpoint) -> str:
+    """The command line that continues an interrupted run from `checkpoint` (its settings come from it)."""
+    words = ["flexwarp", "run", args.scene, "--resume", str(checkpoint)]
+    if args.checkpoint:
+        words += ["--checkpoint", args.checkpoint]
+    if args.checkpoint_every:
+        words += ["--checkpoint-every", str(args.checkpoint_every)]
+    if args.out:
+        words += ["--out", args.out]
+    if args.quiet:
+        words.append("--quiet")
+    return " ".join(shlex.quote(w) for w in words)
+
+
+def _resumable(args):
+    """(checkpoint, time [s]) to resume from after an interrupt: the one written when the run stopped, else one
+    written earlier in this run (--checkpoint-every), else the --resume file; None if there is none."""
+    stopped = getattr(args, "stopped", None)
+    if stopped is not None and stopped.checkpoint:
+        return stopped.checkpoint, stopped.time
+    started = getattr(args, "started", math.inf)
+    for path, fresh in ((args.checkpoint, True), (args.resume, False)):
+        p = Path(path) if path else None
+        if p is not None and p.is_file() and (not fresh or p.stat().st_mtime >= started):
+            try:
+                with np.load(p) as z:
+                    return path, float(z["time"])
+            except (OSError, ValueError, KeyError):
+                continue
+    return None
+
+
+def interrupted(args) -> str:
+    found = _resumable(args)
+    if found is None:
+        return "nothing was saved (run with --checkpoint FILE to be able to resume)"
+    path, t = found
+    return f"{path} holds the run up to t = {t:g} s; resume with: {resume_command(args, path)}"

@@ -8,6 +8,7 @@ import numpy as np
 
 from flexwarp.errors import InputError
 
+
 @dataclass(frozen=True)
 class Where:
     """A field of the scene: table name, index of the table in its array (or None) and key path."""
@@ -141,7 +142,8 @@ class Context:
         return f"{self.label}:{n}: " if n else f"{self.label}: "
 
     def fail(self, where: Where | None, message: str) -> InputError:
-        return InputError(f"{self.prefix(where)}{str(where) + ': ' if where is not None and str(where) else ''}{message}")
+        field = f"{where}: " if where is not None and str(where) else ""
+        return InputError(f"{self.prefix(where)}{field}{message}")
 
     def expected(self, where: Where, what: str, value) -> InputError:
         return self.fail(where, f"expected {what}, got {show(value)}")

@@ -1,4 +1,9 @@
-"""Typed readers of TOML values: each returns a validated Python value or raises the located InputError."""
+"""Typed readers of TOML values: each returns a validated Python value or raises the located InputError.
+
+`read_field` / `read_fields` read the fields declared with flexwarp.io.schema (Field, Table) in the wording of
+these readers ("a positive number [m]", "an integer in 1..10000"); values of types they do not know (node
+references, sections, drives, ...) are returned unchanged for the table's own reader.
+"""
 from __future__ import annotations
 
 import difflib
@@ -10,15 +15,18 @@ import numpy as np
 from flexwarp import se3np
 from flexwarp.io.locate import Where
 
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+NAME_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+MAX_INT = 2**62  # integers beyond this are refused before any arithmetic
 
-def _table(ctx, where, value, what="a table"):
+
+def read_table(ctx, where, value, what="a table"):
     if not isinstance(value, dict):
         raise ctx.expected(where, what, value)
     return value
 
 
-def _check_keys(ctx, where, d, allowed, required=()):
+def check_keys(ctx, where, d, allowed, required=()):
+    """Unknown keys (with a did-you-mean) and missing required keys are located errors."""
     for k in d:
         if k not in allowed:
             close = difflib.get_close_matches(str(k), allowed, n=1)
@@ -29,13 +37,13 @@ def _check_keys(ctx, where, d, allowed, required=()):
             raise ctx.fail(where, f"missing required key {k!r}")
 
 
-def _is_num(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+def is_number(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and not (isinstance(v, int) and abs(v) > MAX_INT)
 
 
-def _number(ctx, where, v, *, positive=False, nonneg=False, unit=""):
+def read_number(ctx, where, v, *, positive=False, nonneg=False, unit=""):
     u = f" [{unit}]" if unit else ""
-    if not _is_num(v):
+    if not is_number(v):
         raise ctx.expected(where, f"a number{u}", v)
     if not math.isfinite(v):
         raise ctx.expected(where, f"a finite number{u}", v)
@@ -46,7 +54,7 @@ def _number(ctx, where, v, *, positive=False, nonneg=False, unit=""):
     return float(v)
 
 
-def _integer(ctx, where, v, lo=None, hi=None):
+def read_integer(ctx, where, v, lo=None, hi=None):
     if not isinstance(v, int) or isinstance(v, bool):
         raise ctx.expected(where, "an integer", v)
     if (lo is not None and v < lo) or (hi is not None and v > hi):
@@ -55,7 +63,7 @@ def _integer(ctx, where, v, lo=None, hi=None):
     return v
 
 
-def _string(ctx, where, v, choices=None):
+def read_string(ctx, where, v, choices=None):
     if not isinstance(v, str):
         raise ctx.expected(where, "a string" if choices is None else f"one of {list(choices)}", v)
     if choices is not None and v not in choices:
@@ -63,15 +71,15 @@ def _string(ctx, where, v, choices=None):
     return v
 
 
-def _bool(ctx, where, v):
+def read_bool(ctx, where, v):
     if not isinstance(v, bool):
         raise ctx.expected(where, "true or false", v)
     return v
 
 
-def _vector(ctx, where, v, n=3, unit="", nonzero=False):
+def read_vector(ctx, where, v, n=3, unit="", nonzero=False):
     u = f" [{unit}]" if unit else ""
-    if not (isinstance(v, list) and len(v) == n and all(_is_num(x) for x in v)):
+    if not (isinstance(v, list | tuple | np.ndarray) and len(v) == n and all(is_number(x) for x in v)):
         raise ctx.expected(where, f"a list of {n} numbers{u}", v)
     a = np.array(v, dtype=np.float64)
     if not np.all(np.isfinite(a)):
@@ -81,9 +89,9 @@ def _vector(ctx, where, v, n=3, unit="", nonzero=False):
     return a
 
 
-def _matrix(ctx, where, v, n, what):
+def read_matrix(ctx, where, v, n, what):
     if not (isinstance(v, list) and len(v) == n and all(isinstance(r, list) and len(r) == n and
-                                                        all(_is_num(x) for x in r) for r in v)):
+                                                        all(is_number(x) for x in r) for r in v)):
         raise ctx.expected(where, what, v)
     a = np.array(v, dtype=np.float64)
     if not np.all(np.isfinite(a)):
@@ -91,26 +99,26 @@ def _matrix(ctx, where, v, n, what):
     return a
 
 
-def _rotation(ctx, where, v):
+def read_rotation(ctx, where, v):
     """Rotation vector [rad] (3 numbers) or a 3x3 rotation matrix (rows)."""
     if isinstance(v, list) and len(v) == 3 and all(isinstance(r, list) for r in v):
-        r = _matrix(ctx, where, v, 3, "a 3x3 rotation matrix (3 rows of 3 numbers) or a rotation vector [rad]")
+        r = read_matrix(ctx, where, v, 3, "a 3x3 rotation matrix (3 rows of 3 numbers) or a rotation vector [rad]")
         if np.abs(r @ r.T - np.eye(3)).max() > 1e-6 or np.linalg.det(r) < 0:
             raise ctx.expected(where, "an orthonormal 3x3 matrix with determinant +1", v)
         u, _, vt = np.linalg.svd(r)
         return u @ vt
-    return se3np.so3_exp(_vector(ctx, where, v, 3, "rad (rotation vector), or a 3x3 matrix"))
+    return se3np.so3_exp(read_vector(ctx, where, v, 3, "rad (rotation vector), or a 3x3 matrix"))
 
 
-def _inertia(ctx, where, v, positive):
+def read_inertia(ctx, where, v, positive):
     """3 principal moments or a symmetric 3x3 matrix [kg m^2]."""
     what = "3 principal moments or a symmetric 3x3 matrix [kg m^2]"
     if isinstance(v, list) and len(v) == 3 and all(isinstance(r, list) for r in v):
-        j = _matrix(ctx, where, v, 3, what)
+        j = read_matrix(ctx, where, v, 3, what)
         if np.abs(j - j.T).max() > 1e-9 * max(1.0, np.abs(j).max()):
             raise ctx.expected(where, "a symmetric 3x3 matrix [kg m^2]", v)
     else:
-        if not (isinstance(v, list) and len(v) == 3 and all(_is_num(x) for x in v)):
+        if not (isinstance(v, list) and len(v) == 3 and all(is_number(x) for x in v)):
             raise ctx.expected(where, what, v)
         j = np.diag(np.array(v, dtype=np.float64))
         if not np.all(np.isfinite(j)):
@@ -123,15 +131,28 @@ def _inertia(ctx, where, v, positive):
     return j
 
 
-def _name(ctx, where, v):
-    if not (isinstance(v, str) and _NAME.match(v)):
+def read_spd6(ctx, where, v, what):
+    """6 diagonal values or a symmetric positive definite 6x6 matrix (sectional stiffness or mass)."""
+    if isinstance(v, list) and len(v) == 6 and all(is_number(x) for x in v):
+        a = np.diag(np.array(v, dtype=np.float64))
+    else:
+        a = read_matrix(ctx, where, v, 6, f"6 diagonal values or a 6x6 matrix {what}")
+    if not np.all(np.isfinite(a)):
+        raise ctx.expected(where, f"finite values {what}", v)
+    if np.abs(a - a.T).max() > 1e-9 * max(1.0, np.abs(a).max()) or np.linalg.eigvalsh(0.5 * (a + a.T)).min() <= 0:
+        raise ctx.expected(where, f"a symmetric positive definite matrix (positive diagonal) {what}", v)
+    return a
+
+
+def read_name(ctx, where, v):
+    if not (isinstance(v, str) and NAME_PATTERN.match(v)):
         raise ctx.expected(where, "a name of letters, digits, '_' or '-' starting with a letter (no dots)", v)
     if v == "ground":
         raise ctx.expected(where, "a name other than the reserved 'ground'", v)
     return v
 
 
-def _array_of_tables(ctx, data, key):
+def read_array_of_tables(ctx, data, key):
     v = data.get(key, [])
     if isinstance(v, dict):
         raise ctx.expected(Where(key), f"an array of tables [[{key}]]", "a single table")
@@ -141,3 +162,79 @@ def _array_of_tables(ctx, data, key):
         if not isinstance(item, dict):
             raise ctx.expected(Where(key, i), "a table", item)
     return v
+
+
+# ---- declared fields (flexwarp.io.schema.Field) ----
+def _unit(field) -> str:
+    return "" if field.unit in ("", "-") else field.unit
+
+
+def read_bounded_number(ctx, where, field, v) -> float:
+    """A float field within its bounds. The message names the bound that fails: "a positive number [s]" (or
+    ">= 0") for a zero lower bound, otherwise the whole interval ("a number in [0, 1]")."""
+    unit = _unit(field)
+    x = read_number(ctx, where, v, unit=unit)
+    if field.within(x):
+        return x
+    lo, hi = field.low, field.high
+    below = lo is not None and (x <= lo if field.low_open else x < lo)
+    if below and (lo == 0 or hi is None):
+        if lo == 0:
+            what = "a positive number" if field.low_open else "a number >= 0"
+        else:
+            what = f"a number {'>' if field.low_open else '>='} {lo:g}"
+    elif lo is None:
+        what = f"a number {'<' if field.high_open else '<='} {hi:g}"
+    else:
+        what = f"a number in {'(' if field.low_open else '['}{lo:g}, {hi:g}{')' if field.high_open else ']'}"
+    raise ctx.expected(where, what + (f" [{unit}]" if unit else ""), v)
+
+
+def read_field(ctx, where, field, v):
+    """Validated value of a declared field; types read by the table's own code come back unchanged."""
+    t = field.type
+    if t == "float":
+        return read_bounded_number(ctx, where, field, v)
+    if t == "int":
+        lo = None if field.low is None else int(field.low) + (1 if field.low_open else 0)
+        hi = None if field.high is None else int(field.high) - (1 if field.high_open else 0)
+        return read_integer(ctx, where, v, lo, hi)
+    if t == "bool":
+        return read_bool(ctx, where, v)
+    if t == "str":
+        return read_string(ctx, where, v)
+    if t == "choice":
+        return read_string(ctx, where, v, field.choices)
+    if t == "vec3":
+        return read_vector(ctx, where, v, 3, _unit(field))
+    if t == "direction":
+        return read_vector(ctx, where, v, 3, _unit(field), nonzero=True)
+    if t == "name":
+        return read_name(ctx, where, v)
+    if t == "rotation":
+        return read_rotation(ctx, where, v)
+    if t == "inertia":
+        return read_inertia(ctx, where, v, positive=field.low_open)
+    if t == "table":
+        return read_table(ctx, where, v)
+    return v
+
+
+def read_fields(ctx, where, table, data) -> dict:
+    """Every field of a declared Table from a TOML table: unknown keys and missing required keys first (located,
+    with a did-you-mean), then each field present in declaration order; defaults fill the others. Fields
+    without a default (OPTIONAL) that are absent are absent from the result."""
+    data = read_table(ctx, where, data)
+    check_keys(ctx, where, data, table.keys, [f.name for f in table.fields if f.required])
+    out = {}
+    for f in table.fields:
+        if f.name in data:
+            out[f.name] = read_field(ctx, where / f.name, f, data[f.name])
+        elif f.default is not None and not f.required:
+            out[f.name] = read_field(ctx, where / f.name, f, f.default)
+    return out
+
+
+# the names flexwarp.io.schema reads (kept until it uses the public ones)
+_table, _check_keys, _is_num, _bool, _string = read_table, check_keys, is_number, read_bool, read_string
+_vector, _name, _rotation = read_vector, read_name, read_rotation

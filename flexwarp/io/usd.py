@@ -9,6 +9,8 @@ import re
 
 import numpy as np
 
+from flexwarp.io.atomic import write_text
+
 
 def _ident(name: str, used: set) -> str:
     s = re.sub(r"[^A-Za-z0-9_]", "_", name) or "node"
@@ -53,14 +55,14 @@ def export_usda(path, t, poses, names, fps=None, radius=0.01):
         out.append("        }")
         out.append("    }")
     out.append("}")
-    with open(path, "w") as f:
-        f.write("\n".join(out) + "\n")
+    write_text(path, "\n".join(out) + "\n")
     return path
 
 
 def read_usda_transforms(path, prim):
     """Reads back the time-sampled transforms of one prim (for tests): dict time code -> 4x4 (column-vector)."""
-    text = open(path).read()
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
     m = re.search(rf'def Xform "{re.escape(prim)}"\s*\{{\s*matrix4d xformOp:transform\.timeSamples = \{{(.*?)\n\s*\}}',
                   text, re.S)
     if not m:
