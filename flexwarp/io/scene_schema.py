@@ -17,7 +17,7 @@ from pathlib import Path
 
 from flexwarp.io.common_fields import T_END
 from flexwarp.io.schema import OPTIONAL, REQUIRED, Field, Table
-from flexwarp.kernels.codes import DRIVE_LABELS, INERTIA_LABELS, JOINT_LABELS, DriveKind
+from flexwarp.kernels.codes import DRIVE_LABELS, INERTIA_LABELS, JOINT_LABELS, JOINT_NCOORD, STATUS_TEXT, DriveKind
 from flexwarp.solver import SOLVER_FIELDS
 
 MAX_ELEMENTS = 10000
@@ -124,7 +124,7 @@ MASS = Table("mass", (
 ), doc="A payload on a node.", array=True)
 
 JOINT = Table("joint", (
-    Field("name", "name", "", OPTIONAL, doc="unique (default: joint<i>)"),
+    Field("name", "name", "", OPTIONAL, doc="unique (default: `joint<i>`, i its index)"),
     Field("type", "choice", "", REQUIRED, choices=JOINT_LABELS, doc="low pair"),
     Field("parent", "node or ground", "", REQUIRED, doc='a node reference or "ground"'),
     Field("child", "node reference", "", REQUIRED, doc="not the parent"),
@@ -231,13 +231,30 @@ def table_markdown(key: str) -> str:
     return text
 
 
+def _joint_coordinates() -> str:
+    rows = [f"| `{t.label}` | {n} |" for t, n in JOINT_NCOORD.items()]
+    return "\n".join(["| `type` | coordinates |", "|---|---|", *rows]) + "\n"
+
+
+def _status_codes() -> str:
+    return "Status codes: " + ", ".join(f"{int(s)} {text}" for s, text in STATUS_TEXT.items()) + ".\n"
+
+
+DOC_SNIPPETS = {"joint.coordinates": _joint_coordinates, "status": _status_codes}
+"""Marker key -> generated Markdown besides the tables (from flexwarp.kernels.codes)."""
+
+
+def generated(key: str) -> str:
+    if key in DOC_SNIPPETS:
+        return DOC_SNIPPETS[key]()
+    if key in DOC_TABLES:
+        return table_markdown(key)
+    raise KeyError(f"docs marker names nothing generated: {key!r} (known: {', '.join([*DOC_TABLES, *DOC_SNIPPETS])})")
+
+
 def format_markdown(text: str) -> str:
     """`text` (docs/scene_format.md) with every generated block rewritten from the declarations."""
-    def block(m):
-        if m.group(2) not in DOC_TABLES:
-            raise KeyError(f"docs marker names no table: {m.group(2)!r} (known: {', '.join(DOC_TABLES)})")
-        return m.group(1) + table_markdown(m.group(2)) + m.group(4)
-    return _BLOCK.sub(block, text)
+    return _BLOCK.sub(lambda m: m.group(1) + generated(m.group(2)) + "\n" + m.group(4), text)
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,53 @@
+"""Running scenes: checkpoints resume bit for bit, refuse another scene or other settings, take t_end, dt and
+batch from the checkpoint, are written on Ctrl-C; oversized recordings are refused before memory is taken."""
+import numpy as np
+import pytest
+from scene_cases import SCENES, TWO_LINK
+
+from flexwarp.errors import InputError
+from flexwarp.io.scene_loader import load_scene
+from flexwarp.studies.scene_run import run_scene
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# checkpoints
+# ---------------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["spatial_arm", "four_bar"])
+def test_checkpoint_resume_is_bit_for_bit(tmp_path, name, device):
+    path = SCENES / f"{name}.toml"
+    scene = load_scene(path)
+    dt = scene[2].dt
+    n = 40
+    full = run_scene(scene, batch=3, t_end=n * dt, device=device)
+    ck = tmp_path / "ck.npz"
+    part = run_scene(load_scene(path), batch=3, t_end=n * dt, checkpoint=ck, checkpoint_every=17, device=device)
+    np.testing.assert_array_equal(part.positions, full.positions)
+    # ck now holds the end state; an interrupted run: checkpoint at step 17, then resume in a fresh solver
+    run_scene(load_scene(path), batch=3, t_end=17 * dt, checkpoint=ck, device=device)
+    rest = run_scene(load_scene(path), batch=None, t_end=n * dt, resume=ck, device=device)
+    assert rest.steps_run == n - 17 and rest.batch == 3
+    for k in ("positions", "rotations", "newton_iters", "pose0", "t", "status", "fail_time"):
+        np.testing.assert_array_equal(getattr(rest, k), getattr(full, k), err_msg=k)
+    for k, v in full.final_state.items():
+        np.testing.assert_array_equal(rest.final_state[k], v, err_msg=f"State.{k}")
+
+
+def test_checkpoint_refuses_other_scene_and_settings(tmp_path, device):
+    ck = tmp_path / "ck.npz"
+    run_scene(load_scene(SCENES / "two_link.toml"), t_end=0.05, checkpoint=ck, device=device)
+    with pytest.raises(InputError, match="different scene"):
+        run_scene(load_scene(TWO_LINK.replace("d_inner = 0.027", "d_inner = 0.026")), t_end=0.1, resume=ck)
+    with pytest.raises(InputError, match=r"--dt: expected the checkpoint's dt = 0.01"):
+        run_scene(load_scene(SCENES / "two_link.toml"), dt=0.005, t_end=0.1, resume=ck)
+    with pytest.raises(InputError, match=r"--batch: expected the checkpoint's batch 1, got 2"):
+        run_scene(load_scene(SCENES / "two_link.toml"), batch=2, t_end=0.1, resume=ck)
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(InputError, match="not a readable .npz"):
+        run_scene(load_scene(SCENES / "two_link.toml"), t_end=0.1, resume=tmp_path / "junk.npz")
+
+
+def test_recording_too_large_is_refused():
+    with pytest.raises(InputError, match=r"record: .* GiB; expected at most 4 GiB"):
+        run_scene(load_scene(SCENES / "two_link.toml"), t_end=1e9)
+
+
