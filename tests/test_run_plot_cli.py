@@ -1,6 +1,7 @@
 """`flexwarp run` and `flexwarp plot`: end to end, checkpoints and resume from the command line, one-line errors,
 output paths checked before the run, every output plotted, USD export."""
 import re
+import shlex
 from pathlib import Path
 
 import numpy as np
@@ -90,3 +91,99 @@ def test_usd_export_round_trips_the_node_motion(tmp_path, device):
     samples = read_usda_transforms(usd, ident)
     assert len(samples) == d["t"].shape[0]
     np.testing.assert_allclose(samples[len(samples) - 1], d["pose0"][-1, 0], atol=1e-8)
+
+
+def _subparser(name):
+    import argparse
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices[name]
+
+
+@pytest.mark.parametrize("name", ["run", "plot"])
+def test_every_option_has_help(name):
+    for action in _subparser(name)._actions:
+        assert action.help, action.option_strings or action.dest
+
+
+def test_cli_interrupt_names_the_resume_command_that_finishes_the_run(tmp_path, capsys, monkeypatch, device):
+    from test_scene_run import interrupt_after
+
+    scene = str(SCENES / "two_link.toml")
+    full, out, ck = tmp_path / "full.npz", tmp_path / "out.npz", tmp_path / "ck.npz"
+    common = ["--dt", "0.02", "--t-end", "0.3", "--batch", "2", "--quiet"]
+    assert cli.main(["run", scene, "--out", str(full), *common, "--device", device]) == 0
+    interrupt_after(monkeypatch, 4)
+    assert cli.main(["run", scene, "--out", str(out), "--checkpoint", str(ck), *common, "--device", device]) == 130
+    monkeypatch.undo()
+    err = capsys.readouterr().err
+    assert not out.exists() and "interrupted" in err and "up to t = 0.08 s" in err, err
+    command = err.split("resume with: ")[1].strip()
+    argv = shlex.split(command)
+    assert argv[:2] == ["flexwarp", "run"] and "--t-end" not in argv and "--batch" not in argv
+    assert cli.main(argv[1:]) == 0
+    a, b = np.load(full), np.load(out)
+    for k in ("positions", "rotations", "t", "status", "newton_iters"):
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_cli_interrupt_without_checkpoint_says_nothing_was_saved(tmp_path, capsys, monkeypatch, device):
+    from test_scene_run import interrupt_after
+
+    interrupt_after(monkeypatch, 2)
+    assert cli.main(["run", str(SCENES / "two_link.toml"), "--t-end", "0.3", "--quiet", "--device", device]) == 130
+    assert "nothing was saved (run with --checkpoint FILE" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("option", ["--out", "--checkpoint"])
+def test_cli_refuses_an_unwritable_output_before_the_run(tmp_path, capsys, option, monkeypatch):
+    from flexwarp.io import scene_loader
+
+    (tmp_path / "file").write_text("x")
+    monkeypatch.setattr(scene_loader, "load_scene", None)  # nothing may be loaded, let alone run
+    assert cli.main(["run", str(SCENES / "two_link.toml"), option, str(tmp_path / "file" / "x.npz")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"flexwarp run: error: {option} ") and "cannot create folder" in err and err.count("\n") == 1
+
+
+def test_cli_removes_stale_temporary_files(tmp_path, device):
+    stale = tmp_path / ".run.npz.tmp-99999999"
+    stale.write_bytes(b"left by an interrupted writer")
+    assert cli.main(["run", str(SCENES / "two_link.toml"), "--t-end", "0.02", "--out", str(tmp_path / "run.npz"),
+                     "--quiet", "--device", device]) == 0
+    assert not stale.exists() and (tmp_path / "run.npz").exists()
+
+
+def test_plot_reads_a_checkpoint(tmp_path, capsys, device):
+    ck, gif = tmp_path / "ck.npz", tmp_path / "ck.gif"
+    assert cli.main(["run", str(SCENES / "four_bar.toml"), "--t-end", "0.05", "--checkpoint", str(ck), "--quiet",
+                     "--device", device]) == 0
+    assert cli.main(["plot", str(ck), "--animate", str(gif), "--max-frames", "3"]) == 0
+    assert (tmp_path / "ck.png").stat().st_size > 1000  # default --out: the input name with .png
+    from PIL import Image
+
+    with Image.open(gif) as im:
+        assert im.n_frames == 3
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_plot_reads_a_two_link_file(tmp_path, capsys, device):
+    npz, png = tmp_path / "rr.npz", tmp_path / "rr.png"
+    assert cli.main(["two-link", "--model", "RR", "--t-end", "0.05", "--out", str(npz), "--quiet",
+                     "--device", device]) == 0
+    assert cli.main(["plot", str(npz), "--out", str(png)]) == 0 and png.stat().st_size > 1000
+    capsys.readouterr()
+    assert cli.main(["plot", str(npz), "--animate", str(tmp_path / "rr.gif")]) == 2
+    err = capsys.readouterr().err
+    assert "--animate" in err and "two-link file" in err and err.count("\n") == 1
+
+
+def test_plot_refuses_other_files(tmp_path, capsys):
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    (tmp_path / "sweep").mkdir()
+    (tmp_path / "sweep" / "results.csv").write_text("sample\n")
+    for target, expect in ((tmp_path / "other.npz", "holds none of the outputs"), (tmp_path / "sweep", "sweep")):
+        assert cli.main(["plot", str(target)]) == 2
+        err = capsys.readouterr().err
+        assert expect in err and err.count("\n") == 1

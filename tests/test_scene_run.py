@@ -1,12 +1,15 @@
 """Running scenes: checkpoints resume bit for bit, refuse another scene or other settings, take t_end, dt and
 batch from the checkpoint, are written on Ctrl-C; oversized recordings are refused before memory is taken."""
+import signal
+
 import numpy as np
 import pytest
 from scene_cases import SCENES, TWO_LINK
 
 from flexwarp.errors import InputError
 from flexwarp.io.scene_loader import load_scene
-from flexwarp.studies.scene_run import run_scene
+from flexwarp.solver import GeneralizedAlpha
+from flexwarp.studies.scene_run import RunInterrupted, run_scene
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -51,3 +54,56 @@ def test_recording_too_large_is_refused():
         run_scene(load_scene(SCENES / "two_link.toml"), t_end=1e9)
 
 
+
+
+
+def interrupt_after(monkeypatch, n):
+    """Ctrl-C (SIGINT) right after the n-th solver step from now."""
+    step, count = GeneralizedAlpha.step, [0]
+
+    def stepped(self, state):
+        step(self, state)
+        count[0] += 1
+        if count[0] == n:
+            signal.raise_signal(signal.SIGINT)
+
+    monkeypatch.setattr(GeneralizedAlpha, "step", stepped)
+
+
+def test_ctrl_c_writes_the_checkpoint_and_resume_takes_its_settings(tmp_path, monkeypatch, device):
+    """A run with dt, t_end and batch other than the scene's, interrupted after step 11: the checkpoint holds step
+    11; resuming with nothing given continues with the checkpoint's settings to its t_end, bit for bit."""
+    path, ck = SCENES / "two_link.toml", tmp_path / "ck.npz"
+    full = run_scene(load_scene(path), batch=2, dt=0.02, t_end=0.6, device=device)
+    interrupt_after(monkeypatch, 11)
+    with pytest.raises(RunInterrupted) as e:
+        run_scene(load_scene(path), batch=2, dt=0.02, t_end=0.6, checkpoint=ck, device=device)
+    assert e.value.step == 11 and e.value.checkpoint == ck and abs(e.value.time - 0.22) < 1e-12
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is given back
+    monkeypatch.undo()
+    with np.load(ck) as z:
+        assert int(z["step"]) == 11 and list(z["frames"]) == ["link1.end", "link2.end"]
+    rest = run_scene(load_scene(path), batch=None, resume=ck, device=device)
+    assert rest.dt == 0.02 and rest.batch == 2 and rest.steps_run == 30 - 11
+    for k in ("positions", "rotations", "newton_iters", "pose0", "t", "status", "fail_time"):
+        np.testing.assert_array_equal(getattr(rest, k), getattr(full, k), err_msg=k)
+    for k, v in full.final_state.items():
+        np.testing.assert_array_equal(rest.final_state[k], v, err_msg=f"State.{k}")
+
+
+def test_ctrl_c_without_checkpoint_stops_after_the_step(monkeypatch, device):
+    interrupt_after(monkeypatch, 3)
+    with pytest.raises(RunInterrupted) as e:
+        run_scene(load_scene(SCENES / "two_link.toml"), t_end=0.5, device=device)
+    assert e.value.step == 3 and e.value.checkpoint is None
+
+
+def test_resume_with_a_longer_t_end_and_a_scene_with_another_solver_setting(tmp_path, device):
+    ck = tmp_path / "ck.npz"
+    run_scene(load_scene(SCENES / "two_link.toml"), t_end=0.05, checkpoint=ck, device=device)
+    longer = run_scene(load_scene(SCENES / "two_link.toml"), t_end=0.08, resume=ck, device=device)
+    assert longer.steps_run == 3 and longer.step[-1] == 8
+    with pytest.raises(InputError, match=r"solver\.rho_inf: expected the checkpoint's rho_inf = 0\.5"):
+        run_scene(load_scene(TWO_LINK.replace("rho_inf = 0.5", "rho_inf = 0.8")), resume=ck, device=device)
+    with pytest.raises(InputError, match=r"--t-end: expected a time >= the checkpoint's 0.05 s, got 0.02"):
+        run_scene(load_scene(SCENES / "two_link.toml"), t_end=0.02, resume=ck, device=device)

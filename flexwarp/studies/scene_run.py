@@ -78,8 +78,8 @@ class RunResult:
     def summary(self) -> str:
         n = self.steps_run
         rate = n * self.batch / self.wall_s if self.wall_s > 0 else float("inf")
-        return (f"{self.name}: {n} steps x {self.batch} instances in {self.wall_s:.3f} s ({rate:.0f} instance-steps/s), "
-                f"failed to converge: {len(self.failed)}")
+        return (f"{self.name}: {n} steps x {self.batch} instances in {self.wall_s:.3f} s "
+                f"({rate:.0f} instance-steps/s), failed to converge: {len(self.failed)}")
 
 
 def drawing(builder) -> dict:
