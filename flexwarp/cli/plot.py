@@ -22,14 +22,18 @@ Exit codes: 0 ok, 2 bad input."""
 def add_arguments(p):
     p.add_argument("output", help="a .npz written by `flexwarp run --out`, `flexwarp run --checkpoint` or "
                                   "`flexwarp two-link --out`")
-    p.add_argument("--out", help="PNG of the recorded frames' x, y, z against t and their paths (default: the input "
-                                 "file name with .png)")
-    p.add_argument("--animate", help="GIF of the mechanism, instance 0 (run files and checkpoints; default: none)")
-    p.add_argument("--instance", type=nonneg_int, default=0, help="instance drawn bold in the PNG")
-    p.add_argument("--fps", type=positive_int, default=20, help="frames per second of the GIF")
-    p.add_argument("--max-frames", type=positive_int, default=120, help="frames of the GIF (the run is subsampled)")
-    p.add_argument("--usd", help="USDA file of every node's motion, instance 0, for 3D viewers (run files and "
-                                 "checkpoints; default: none)")
+    p.add_argument("--out", metavar="FILE.png",
+                   help="PNG of the recorded frames' x, y, z against t and their paths (default: the input file name "
+                        "with .png)")
+    p.add_argument("--animate", metavar="FILE.gif",
+                   help="GIF of the mechanism, instance 0 (run files and checkpoints; default: none)")
+    p.add_argument("--instance", type=nonneg_int, default=0, metavar="I", help="instance drawn bold in the PNG")
+    p.add_argument("--fps", type=positive_int, default=20, metavar="N", help="frames per second of the GIF")
+    p.add_argument("--max-frames", type=positive_int, default=120, metavar="N",
+                   help="frames of the GIF (the run is subsampled)")
+    p.add_argument("--usd", metavar="FILE.usda",
+                   help="USDA file of every node's motion, instance 0, for 3D viewers (run files and checkpoints; "
+                        "default: none)")
 
 
 def _outputs(args) -> dict:

@@ -7,9 +7,8 @@ import shlex
 import time
 from pathlib import Path
 
-import numpy as np
-
 from flexwarp.cli import EXIT_FAILED, EXIT_OK
+from flexwarp.errors import InputError
 
 NAME = "run"
 HELP = "simulate a TOML scene file and record its frames"
@@ -51,23 +50,27 @@ def nonneg_int(text):
 
 
 def add_arguments(p):
+    resumed = "or the checkpoint's with --resume"
     p.add_argument("scene", help="scene file (.toml), see docs/scene_format.md")
-    p.add_argument("--out", help="output .npz: t (T,) [s], positions (B,T,F,3) [m], rotations (B,T,F,3,3), "
-                                 "status (B,), ... (default: not written)")
-    p.add_argument("--batch", type=positive_int, help="instances simulated together (default: 1, or the "
-                                                      "checkpoint's with --resume)")
-    p.add_argument("--device", help="Warp device: cpu, cuda:0, ... (default: cpu, or the checkpoint's with --resume)")
-    p.add_argument("--dt", type=positive_float, help="time step [s] (default: the scene's [solver] dt, or the "
-                                                     "checkpoint's with --resume)")
-    p.add_argument("--t-end", type=nonneg_float, help="end time [s] (default: the scene's [solver] t_end, or the "
-                                                      "checkpoint's with --resume)")
+    p.add_argument("--out", metavar="FILE.npz",
+                   help="output .npz: t (T,) [s], positions (B,T,F,3) [m], rotations (B,T,F,3,3), status (B,), ... "
+                        "(default: not written)")
+    p.add_argument("--batch", type=positive_int, metavar="N",
+                   help=f"instances simulated together (default: 1, {resumed})")
+    p.add_argument("--device", metavar="DEVICE", help=f"Warp device: cpu, cuda:0, ... (default: cpu, {resumed})")
+    p.add_argument("--dt", type=positive_float, metavar="H",
+                   help=f"time step [s] (default: the scene's [solver] dt, {resumed})")
+    p.add_argument("--t-end", type=nonneg_float, metavar="T",
+                   help=f"end time [s] (default: the scene's [solver] t_end, {resumed})")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--checkpoint", help="checkpoint .npz of the full state, written at the end, every "
-                                        "--checkpoint-every steps and on Ctrl-C (default: not written)")
-    p.add_argument("--checkpoint-every", type=nonneg_int, default=0,
+    p.add_argument("--checkpoint", metavar="FILE.npz",
+                   help="checkpoint .npz of the full state, written at the end, every --checkpoint-every steps and "
+                        "on Ctrl-C (default: not written)")
+    p.add_argument("--checkpoint-every", type=nonneg_int, default=0, metavar="N",
                    help="steps between checkpoints (0: only at the end and on Ctrl-C)")
-    p.add_argument("--resume", help="continue from this checkpoint: same scene and solver settings; dt, t_end, batch "
-                                    "and device default to the checkpoint's (default: start at t = 0)")
+    p.add_argument("--resume", metavar="FILE.npz",
+                   help="continue from this checkpoint: same scene and solver settings; dt, t_end, batch and device "
+                        "default to the checkpoint's (default: start at t = 0)")
 
 
 def _prepare(args):
@@ -85,8 +88,6 @@ def _prepare(args):
             check_writable(path, option)
             remove_stale_temps(Path(path).parent)
     if args.checkpoint_every and not args.checkpoint:
-        from flexwarp.errors import InputError
-
         raise InputError("--checkpoint-every: expected --checkpoint FILE too (where the checkpoints go)")
     return device
 
@@ -132,6 +133,8 @@ def resume_command(args, checkpoint) -> str:
 def _resumable(args):
     """(checkpoint, time [s]) to resume from after an interrupt: the one written when the run stopped, else one
     written earlier in this run (--checkpoint-every), else the --resume file; None if there is none."""
+    import numpy as np
+
     stopped = getattr(args, "stopped", None)
     if stopped is not None and stopped.checkpoint:
         return stopped.checkpoint, stopped.time
