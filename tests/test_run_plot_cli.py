@@ -147,6 +147,12 @@ def test_cli_refuses_an_unwritable_output_before_the_run(tmp_path, capsys, optio
     assert err.startswith(f"flexwarp run: error: {option} ") and "cannot create folder" in err and err.count("\n") == 1
 
 
+def test_cli_refuses_the_checkpoint_as_out(tmp_path, capsys):
+    ck = str(tmp_path / "ck.npz")
+    assert cli.main(["run", str(SCENES / "two_link.toml"), "--out", ck, "--checkpoint", ck]) == 2
+    assert "is also the checkpoint" in capsys.readouterr().err
+
+
 def test_cli_removes_stale_temporary_files(tmp_path, device):
     stale = tmp_path / ".run.npz.tmp-99999999"
     stale.write_bytes(b"left by an interrupted writer")

@@ -87,6 +87,9 @@ def _prepare(args):
         if path is not None:
             check_writable(path, option)
             remove_stale_temps(Path(path).parent)
+    if args.out and any(other and Path(other).resolve() == Path(args.out).resolve()
+                        for other in (args.checkpoint, args.resume)):
+        raise InputError(f"--out: {args.out!r} is also the checkpoint; expected another file name")
     if args.checkpoint_every and not args.checkpoint:
         raise InputError("--checkpoint-every: expected --checkpoint FILE too (where the checkpoints go)")
     return device
