@@ -235,6 +235,10 @@ def read_fields(ctx, where, table, data) -> dict:
     return out
 
 
-# the names flexwarp.io.schema reads (kept until it uses the public ones)
-_table, _check_keys, _is_num, _bool, _string = read_table, check_keys, is_number, read_bool, read_string
-_vector, _name, _rotation = read_vector, read_name, read_rotation
+# the former private names, still read by flexwarp.io.schema and flexwarp.studies.sweep (kept until they use the
+# public ones above)
+_table, _check_keys, _is_num, _number, _integer, _string = (read_table, check_keys, is_number, read_number,
+                                                            read_integer, read_string)
+_bool, _vector, _matrix, _rotation, _inertia, _name = read_bool, read_vector, read_matrix, read_rotation, \
+    read_inertia, read_name
+_array_of_tables = read_array_of_tables
