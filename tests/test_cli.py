@@ -63,8 +63,6 @@ def _command_parsers():
 @pytest.mark.parametrize("module", cli.COMMAND_MODULES)
 def test_every_option_has_help_and_shows_its_default(module):
     mod = importlib.import_module(f"flexwarp.cli.{module}")
-    if getattr(mod, "PASSTHROUGH", False):
-        pytest.skip(f"flexwarp {mod.NAME} is still the legacy adapter (its owner replaces it)")
     parser = _command_parsers()[mod.NAME]
     shown = " ".join(parser.format_help().split())
     for action in parser._actions:

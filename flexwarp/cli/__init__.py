@@ -48,18 +48,6 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
 
 
-def check_device(name: str) -> str:
-    """Returns the device name, or raises InputError naming the devices this machine has."""
-    import warp as wp
-
-    try:
-        wp.get_device(name)
-    except (ValueError, RuntimeError):
-        have = ", ".join(d.alias for d in wp.get_devices())
-        raise InputError(f"--device {name!r} is not available on this machine (devices: {have})") from None
-    return name
-
-
 def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -78,22 +66,18 @@ def build_parser():
     for name in COMMAND_MODULES:
         mod = importlib.import_module(f"flexwarp.cli.{name}")
         sp = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
-                            formatter_class=HelpFormatter, add_help=not getattr(mod, "PASSTHROUGH", False))
+                            formatter_class=HelpFormatter)
         mod.add_arguments(sp)
-        sp.set_defaults(_command=mod)
+        sp.set_defaults(_command=mod, _parser=sp)
     return p
 
 
 def parse(argv):
     """(command module, args) of a command line; raises UsageError, or SystemExit for --help and --version."""
-    parser = build_parser()
-    args, extra = parser.parse_known_args(argv)
-    mod = args._command
-    if getattr(mod, "PASSTHROUGH", False):
-        args.passthrough = extra
-    elif extra:
-        parser.error(f"unrecognized arguments: {' '.join(extra)}")
-    return mod, args
+    args, extra = build_parser().parse_known_args(argv)
+    if extra:  # reported by the command's parser, so that the message names the command
+        args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    return args._command, args
 
 
 def main(argv=None) -> int:

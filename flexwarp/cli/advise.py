@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import sys
 
-from flexwarp.cli import EXIT_FAILED, EXIT_OK, check_device
+from flexwarp.cli import EXIT_FAILED, EXIT_OK
 from flexwarp.errors import InputError
+from flexwarp.io.devices import check_device
 
 NAME = "advise"
 HELP = "cheapest two-link model that meets a tolerance"

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from flexwarp.cli import EXIT_FAILED, EXIT_OK
 from flexwarp.errors import InputError
+from flexwarp.io.devices import check_device
 
 NAME = "run"
 HELP = "simulate a TOML scene file and record its frames"
@@ -76,7 +77,6 @@ def add_arguments(p):
 def _prepare(args):
     """Everything refused before the run starts: device, output paths (stale temporary files there removed)."""
     from flexwarp.io.atomic import check_writable, remove_stale_temps
-    from flexwarp.io.devices import check_device
     from flexwarp.io.run_files import read_checkpoint
 
     device = args.device

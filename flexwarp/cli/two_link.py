@@ -4,8 +4,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from flexwarp.cli import EXIT_FAILED, EXIT_OK, check_device
+from flexwarp.cli import EXIT_FAILED, EXIT_OK
 from flexwarp.errors import InputError
+from flexwarp.io.devices import check_device
 
 NAME = "two-link"
 HELP = "the seed paper's two-link arm (RR, RF, FR, FF) and its study"

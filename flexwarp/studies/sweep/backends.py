@@ -12,6 +12,7 @@ import queue
 import threading
 
 from flexwarp.errors import InputError
+from flexwarp.io.devices import check_device
 from flexwarp.studies.sweep.chunk import ChunkCancelled, Job, simulate_chunk
 
 
@@ -30,13 +31,7 @@ def device_list(devices) -> list:
     devices = list(devices)
     if not devices:
         raise InputError("--device: the device list is empty")
-    import warp as wp
-
-    known = {str(d) for d in wp.get_devices()} | {d.alias for d in wp.get_devices()}
-    for d in devices:
-        if d not in known:
-            raise InputError(f"--device {d!r} is not a Warp device here (available: {', '.join(sorted(known))})")
-    return devices
+    return [check_device(d) for d in devices]
 
 
 class SetupLock:
