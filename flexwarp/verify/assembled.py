@@ -10,7 +10,7 @@ from flexwarp.solver import Workspace, assemble, dense_matrix
 
 class Assembled:
     """Residual and dense matrices of instance 0 of a model at (pose, q, v), through flexwarp's own kernels.
-    Scales as in kernels/assembly.py: (res_scale, k_scale, m_scale, c_scale)."""
+    Scales as in the kernels (kernels/__init__.py): (res_scale, k_scale, m_scale, c_scale)."""
 
     def __init__(self, model, state):
         self.model, self.state = model, state

@@ -146,7 +146,7 @@ def _render_rotation(r):
             "", f"flexwarp's own spherical joint (heavy top, same data, gravity, 0.5 s): {top['status_name']}"
             + (f" at t = {top['t_fail']:.3f} s" if top["t_fail"] else "")
             + f", largest |q_J| = {top['max_q_norm']:.2f} rad: its exponential coordinates are re-charted past pi "
-            "(kernels/integrator.py rechart_joints); tests/test_stability.py checks order 2 against an ODE.\n"]
+            "(kernels/joint_charts.py rechart_joints); tests/test_stability.py checks order 2 against an ODE.\n"]
 
 
 def _render_conditioning(cond, newt):
