@@ -117,3 +117,23 @@ def test_documents_link_each_other(doc):
     text = (ROOT / "docs" / doc).read_text()
     for target in re.findall(r"\]\(([\w./-]+\.md)\)", text):
         assert (ROOT / "docs" / target).is_file(), f"{doc} links to missing {target}"
+
+
+PATH_MENTION = re.compile(r"\b(?:flexwarp|kernels|tests|bench|examples|docs)/[\w./-]*\.(?:py|md|toml|png|csv)\b")
+NAMING = ("docs/formulation.md", "docs/formula_index.md", "docs/validation.md", "flexwarp/verify")
+
+
+def test_files_the_documents_name_exist():
+    """A file path written in the verification documents or the verify package (e.g. kernels/joint_charts.py)
+    names a file of the repository: a module that moves leaves no stale name behind there."""
+    texts = []
+    for name in NAMING:
+        path = ROOT / name
+        texts += sorted(path.rglob("*.py")) if path.is_dir() else [path]
+    stale = []
+    for path in texts:
+        text = path.read_text()
+        for m in PATH_MENTION.finditer(text):
+            if not (ROOT / m.group(0)).exists():
+                stale.append(f"{path.relative_to(ROOT)}:{text[: m.start()].count(chr(10)) + 1}: {m.group(0)}")
+    assert not stale, "files named but absent:\n" + "\n".join(stale)
