@@ -189,7 +189,11 @@ def test_plot_refuses_other_files(tmp_path, capsys):
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     (tmp_path / "sweep").mkdir()
     (tmp_path / "sweep" / "results.csv").write_text("sample\n")
-    for target, expect in ((tmp_path / "other.npz", "holds none of the outputs"), (tmp_path / "sweep", "sweep")):
+    (tmp_path / "empty").mkdir()
+    no_sweep = "manifest.json' does not exist: {!r} is not an output folder of `flexwarp sweep`"
+    for target, expect in ((tmp_path / "other.npz", "holds none of the outputs"),
+                           (tmp_path / "sweep", no_sweep.format(str(tmp_path / "sweep"))),
+                           (tmp_path / "empty", no_sweep.format(str(tmp_path / "empty")))):
         assert cli.main(["plot", str(target)]) == 2
         err = capsys.readouterr().err
         assert expect in err and err.count("\n") == 1

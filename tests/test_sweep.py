@@ -1,9 +1,11 @@
 """Monte-Carlo design sweeps (flexwarp.studies.sweep): metrics, chunked heterogeneous batches, atomic chunk files
 and resume, retries and failure reporting, the local multi-worker and Ray backends, units, the command and its
-exit codes, Ctrl-C. Config reading and sampling: test_sweep_config.py."""
+exit codes, Ctrl-C, the report rebuilt from a folder (`flexwarp plot DIR`). Config reading and sampling:
+test_sweep_config.py."""
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -30,6 +32,8 @@ from flexwarp.studies.sweep import (
     simulate_chunk,
     write_report,
 )
+from flexwarp.studies.sweep.files import manifest_config
+from flexwarp.studies.sweep.report import REPORT_FILES, influence
 
 TINY = """
 samples = 6
@@ -298,3 +302,121 @@ def test_ray_missing_gives_clear_error(monkeypatch, tiny_path, tmp_path):
     with pytest.raises(InputError, match="needs the ray package"):
         run_sweep(tiny_path, tmp_path / "noray", backend="ray", quiet=True, report=False)
     assert not (tmp_path / "noray").exists()  # checked before anything is written
+
+
+# ---- the report rebuilt from a folder (flexwarp plot DIR) ----
+
+def _copy_without_report(reference, tmp_path, name="copy"):
+    out = tmp_path / name
+    shutil.copytree(reference, out)
+    shutil.rmtree(out / "report")
+    return out
+
+
+def test_plot_rebuilds_the_report_of_a_sweep_folder(reference, tmp_path, capsys):
+    out = _copy_without_report(reference, tmp_path)
+    results = _bytes(out)
+    capsys.readouterr()
+    assert cli_main(["plot", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith("sweep: 6 samples, 6 ok, 0 solver failures, 0 in failed chunks\n")
+    assert printed.rstrip().endswith(f"wrote {out / 'report'}/ ({', '.join(REPORT_FILES)}) from results.csv")
+    for name in REPORT_FILES:  # the same files the sweep wrote itself (same process: the same PNG bytes too)
+        assert (out / "report" / name).read_bytes() == (reference / "report" / name).read_bytes(), name
+    assert _bytes(out) == results and not [p for p in out.rglob("*") if atomic.TEMP_MARK in p.name]
+    # --out: another folder for the report
+    elsewhere = tmp_path / "elsewhere" / "rep"
+    assert cli_main(["plot", str(out), "--out", str(elsewhere)]) == 0
+    assert sorted(p.name for p in elsewhere.iterdir()) == sorted(REPORT_FILES)
+    assert _bytes(elsewhere, "influence.csv") == _bytes(reference / "report", "influence.csv")
+
+
+def test_plot_reports_an_interrupted_sweep_from_its_chunks(reference, tiny_path, tmp_path, capsys):
+    """No results.csv: the finished chunk files are the rows; the unfinished chunk's samples count as not run."""
+    out = _copy_without_report(reference, tmp_path)
+    (out / "results.csv").unlink()
+    (out / "chunks" / "chunk_00001.csv").unlink()
+    capsys.readouterr()
+    assert cli_main(["plot", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith("sweep: 6 samples, 4 ok, 0 solver failures, 2 in failed chunks\n")
+    assert "from chunks/ (1 of 2 chunks finished, no results.csv)" in printed
+    assert not (out / "results.csv").exists()  # plot writes the report only
+    expected = influence(read_rows(reference / "results.csv")[:4], SweepConfig.load(tiny_path).param_names)
+    got = {r["param"]: r for r in read_rows(out / "report" / "influence.csv")}
+    assert list(got) == list(expected)
+    for p, rho in expected.items():
+        for m in METRIC_NAMES:
+            assert got[p][m] == pytest.approx(rho[m], nan_ok=True), (p, m)
+
+
+@pytest.mark.parametrize("config", [
+    TINY,
+    dict(samples=5, seed=2, sampler="sobol", t_end=0.5, static_init=True, settle_about="final", max_iter=9,
+         base=dict(material=dict(E=7e10, nu=0.3, rho=2700.0), gravity=[0.0, -9.81, 1.0], elements=3),
+         params=dict(joint_damping=dict(dist="lognormal", mu=-3.0, sigma=0.4, low=0.013, high=0.2),
+                     payload=dict(dist="normal", mean=0.5, std=0.2, high=1.1),
+                     length=dict(dist="choice", values=[0.5, 1], weights=[1, 3]))),
+    dict(sampler="grid", base=dict(model="RF"),
+         params=dict(d_outer=dict(dist="uniform", low=0.02, high=0.03, num=3),
+                     payload=dict(dist="choice", values=[0.0, 0.5]))),
+])
+def test_manifest_config_is_the_config_the_sweep_ran(config, tmp_path):
+    """The canonical form of manifest.json read back gives the same config (the same fingerprint)."""
+    if isinstance(config, str):
+        (tmp_path / "c.toml").write_text(config)
+        cfg = SweepConfig.load(tmp_path / "c.toml")
+    else:
+        cfg = SweepConfig.from_dict(config)
+    again = manifest_config(tmp_path, json.loads(json.dumps(dict(version=1, chunk=4, config=cfg.canonical()))))
+    assert again.fingerprint() == cfg.fingerprint() and again.canonical() == cfg.canonical()
+
+
+def _damaged(out, reference):
+    yield "manifest.json' does not exist: ", lambda: None
+    yield "is a manifest of another format (version 2, expected 1)", lambda: (out / "manifest.json").write_text(
+        json.dumps(dict(version=2)))
+    yield "is not a readable sweep manifest", lambda: (out / "manifest.json").write_text("{not json")
+    man = json.loads((reference / "manifest.json").read_text())
+    man["config"]["params"]["E"] = ["normal", 3]
+    yield "is damaged: 'config.params'", lambda: (out / "manifest.json").write_text(json.dumps(man))
+    man = json.loads((reference / "manifest.json").read_text())
+    man["config"]["sampler"] = "lsh"
+    yield "manifest.json", lambda: (out / "manifest.json").write_text(json.dumps(man))
+
+
+def test_plot_of_a_folder_that_is_no_sweep_is_one_line(reference, tmp_path, capsys):
+    out = tmp_path / "folder"
+    out.mkdir()
+    for expect, damage in _damaged(out, reference):
+        damage()
+        capsys.readouterr()
+        assert cli_main(["plot", str(out)]) == 2, expect
+        err = capsys.readouterr().err
+        assert expect in err and str(out / "manifest.json") in err and err.count("\n") == 1, err
+    assert not (out / "report").exists()  # nothing written before the folder was read
+
+
+@pytest.mark.parametrize("extra,expect", [
+    (["--out", "{out}/../rep.png"], "is a file name; for a sweep folder expected a folder"),
+    (["--out", "{out}"], "is the sweep folder or its chunks/"),
+    (["--out", "{out}/results.csv"], "is a file; for a sweep folder expected a folder"),
+    (["--animate", "{out}/a.gif"], "--animate: "),
+    (["--usd", "{out}/a.usda"], "--usd: "),
+])
+def test_plot_refuses_unsensible_options_for_a_sweep_folder(reference, tmp_path, capsys, extra, expect):
+    out = _copy_without_report(reference, tmp_path)
+    capsys.readouterr()
+    assert cli_main(["plot", str(out)] + [a.format(out=out) for a in extra]) == 2
+    err = capsys.readouterr().err
+    assert expect in err and err.count("\n") == 1, err
+    assert not (out / "report").exists() and not (tmp_path / "rep.png").exists()
+
+
+def test_results_of_another_config_are_refused(reference, tmp_path, capsys):
+    out = _copy_without_report(reference, tmp_path)
+    rows = (out / "results.csv").read_text().splitlines()
+    (out / "results.csv").write_text("\n".join([rows[0].replace("payload", "mass")] + rows[1:]) + "\n")
+    assert cli_main(["plot", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "results.csv' does not match its manifest.json" in err and err.count("\n") == 1

@@ -1,4 +1,5 @@
-"""flexwarp plot: figures of any .npz output of the project (flexwarp.plots.run_plots)."""
+"""flexwarp plot: figures of any output of the project: the .npz files (flexwarp.plots.run_plots) and sweep
+folders (their report rebuilt, flexwarp.studies.sweep.report.report_from_folder)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,23 +9,27 @@ from flexwarp.cli.run import nonneg_int, positive_int
 from flexwarp.errors import InputError
 
 NAME = "plot"
-HELP = "plot a run file, a checkpoint or a two-link .npz"
+HELP = "plot a run file, a checkpoint, a two-link .npz or a sweep folder"
 DESCRIPTION = """Trajectory plot (PNG), animation (GIF) and USD export of an output of the project: a run file of
-`flexwarp run --out`, a checkpoint of `flexwarp run --checkpoint`, or a `flexwarp two-link --out` file.
+`flexwarp run --out`, a checkpoint of `flexwarp run --checkpoint`, or a `flexwarp two-link --out` file. For the
+output folder of `flexwarp sweep` (finished or interrupted), the sweep's report (histograms, scatter plots,
+Spearman influence, summary) is rebuilt from the folder's manifest.json and results.csv (else its finished chunks).
 
   flexwarp plot run.npz --out tip.png --animate four_bar.gif
   flexwarp plot ck.npz                    # writes ck.png: the recording so far
   flexwarp plot ff10.npz --out ff10.png   # a two-link run: its tip
+  flexwarp plot sweep_out                 # rewrites sweep_out/report/
 
-Exit codes: 0 ok, 2 bad input."""
+Exit codes: 0 ok, 2 bad input (a folder that is not a sweep's included)."""
 
 
 def add_arguments(p):
     p.add_argument("output", help="a .npz written by `flexwarp run --out`, `flexwarp run --checkpoint` or "
-                                  "`flexwarp two-link --out`")
-    p.add_argument("--out", metavar="FILE.png",
+                                  "`flexwarp two-link --out`, or the --out folder of `flexwarp sweep`")
+    p.add_argument("--out", metavar="PATH",
                    help="PNG of the recorded frames' x, y, z against t and their paths (default: the input file name "
-                        "with .png)")
+                        "with .png); for a sweep folder, the folder of the report's files (default: FOLDER/report; "
+                        "not FOLDER itself, its chunks/ or a file name)")
     p.add_argument("--animate", metavar="FILE.gif",
                    help="GIF of the mechanism, instance 0 (run files and checkpoints; default: none)")
     p.add_argument("--instance", type=nonneg_int, default=0, metavar="I", help="instance drawn bold in the PNG")
@@ -51,13 +56,45 @@ def _outputs(args) -> dict:
     return outs
 
 
+FILE_SUFFIXES = (".png", ".gif", ".jpg", ".pdf", ".svg", ".npz", ".csv", ".json", ".usda", ".toml")
+"""Suffixes that make --out a file name, not the folder a sweep's report needs."""
+
+
+def _report_dir(args) -> Path | None:
+    """The folder of a sweep's rebuilt report (None: FOLDER/report), refused if it is not sensible."""
+    for option in ("animate", "usd"):
+        if getattr(args, option):
+            raise InputError(f"--{option}: {args.output!r} is a sweep folder, which holds no node poses to draw; "
+                             "expected a run file or a checkpoint")
+    if args.out is None:
+        return None
+    out, folder = Path(args.out), Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out: {args.out!r} is a file; for a sweep folder expected a folder for the report")
+    if out.suffix.lower() in FILE_SUFFIXES:
+        raise InputError(f"--out: {args.out!r} is a file name; for a sweep folder expected a folder for the report "
+                         f"(default {str(folder / 'report')!r})")
+    if out.resolve() in (folder.resolve(), (folder / "chunks").resolve()):
+        raise InputError(f"--out: {args.out!r} is the sweep folder or its chunks/; expected another folder for the "
+                         f"report (default {str(folder / 'report')!r})")
+    return out
+
+
+def _plot_sweep(args) -> int:
+    from flexwarp.studies.sweep.report import report_from_folder
+
+    rep = report_from_folder(args.output, _report_dir(args), "--out" if args.out else "report folder")
+    print(rep["summary"])
+    print(f"wrote {rep['report_dir']}/ ({', '.join(rep['files'])}) from {rep['source']}")
+    return EXIT_OK
+
+
 def run(args) -> int:
-    from flexwarp.io.run_files import is_sweep_folder, read_output
+    from flexwarp.io.run_files import read_output
     from flexwarp.plots.run_plots import animate_run, plot_run
 
-    if is_sweep_folder(args.output):
-        raise InputError(f"{args.output!r} is a sweep folder: its report is written by `flexwarp sweep` (in "
-                         f"{args.output}/report); expected a .npz file")
+    if Path(args.output).is_dir():
+        return _plot_sweep(args)
     data = read_output(args.output)
     for option, key in (("--usd", "draw_node_names"), ("--animate", "draw_elem_node")):
         if getattr(args, option[2:]) and not ("pose0" in data and key in data):

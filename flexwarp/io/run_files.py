@@ -1,11 +1,11 @@
 """The .npz files of scene runs: run files (``flexwarp run --out``), checkpoints (``--checkpoint``), and the one
 reader ``read_output`` that ``flexwarp plot`` uses for every .npz output the project writes (run files,
-checkpoints, ``flexwarp two-link --out`` files). Files are written whole (flexwarp.io.atomic)."""
+checkpoints, ``flexwarp two-link --out`` files; a sweep's folder is read by flexwarp.studies.sweep.files). Files
+are written whole (flexwarp.io.atomic)."""
 from __future__ import annotations
 
 import hashlib
 import json
-from pathlib import Path
 
 import numpy as np
 
@@ -132,7 +132,3 @@ def read_output(path) -> dict:
     raise InputError(f"{label} holds none of the outputs flexwarp writes: expected a run file (`flexwarp run --out`), "
                      f"a checkpoint or a `flexwarp two-link --out` file (keys {sorted(data)[:8]})")
 
-
-def is_sweep_folder(path) -> bool:
-    """Whether `path` is the output folder of `flexwarp sweep` (it holds results.csv)."""
-    return Path(path).is_dir() and (Path(path) / "results.csv").is_file()

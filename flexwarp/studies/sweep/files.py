@@ -3,6 +3,7 @@
 manifest.json (config fingerprint, chunk size, commit), samples.csv (parameter table), chunks/chunk_NNNNN.csv
 (one per finished chunk), results.csv (merged, one row per sample), columns.json (unit and meaning of every column
 of results.csv and samples.csv), failures.json (failed or retried chunks). ``--resume`` keeps every valid chunk.
+``read_folder`` reads a finished or interrupted folder back (config from manifest.json, rows) for the report.
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import numpy as np
 from flexwarp.errors import InputError
 from flexwarp.io import atomic
 from flexwarp.provenance import git_commit
+from flexwarp.studies.sweep.chunk import Job
 from flexwarp.studies.sweep.config import SweepConfig
 from flexwarp.studies.sweep.fields import BASE
 from flexwarp.studies.sweep.metrics import METRICS, Column
@@ -133,6 +135,33 @@ def write_chunk(out: Path, c: int, columns: list, rows: list):
     atomic.write_text(chunk_path(out, c), csv_text(columns, rows))
 
 
+def finished_chunks(out: Path, job, columns: list) -> tuple[dict, list]:
+    """{chunk: rows} of the valid chunk files, and the chunks still to run."""
+    done, todo = {}, []
+    for c in range(job.n_chunks):
+        path = chunk_path(out, c)
+        rows = valid_chunk(path, job.ids(c), columns) if path.exists() else None
+        if rows is None:
+            todo.append(c)
+        else:
+            done[c] = rows
+    return done, todo
+
+
+def merged_rows(config: SweepConfig, job, done_rows: dict, failed: dict) -> list:
+    """Exactly one row per sample, sorted by id; a chunk without rows leaves status -1 rows (its errors in
+    `failed`, else "not run"; resume recomputes it)."""
+    rows = []
+    for c in range(job.n_chunks):
+        if c in done_rows:
+            rows.extend(done_rows[c])
+        else:
+            rows.extend(failed_chunk_rows(config, job, c, "; ".join(failed.get(c, ["not run"]))[-300:]))
+    rows.sort(key=lambda r: r["sample"])
+    assert [r["sample"] for r in rows] == list(range(job.n))
+    return rows
+
+
 def failed_chunk_rows(config: SweepConfig, job, c: int, error: str) -> list:
     """status -1 rows (metrics NaN) of a chunk that failed as a whole: a sweep never drops a sample."""
     rows = []
@@ -200,3 +229,78 @@ def write_failures(out: Path, failed: dict, retried: dict):
                                                 retried={str(k): v for k, v in retried.items()}), indent=1))
     elif path.exists():
         path.unlink()
+
+
+# ---- reading a folder back ----
+
+_SPEC_NAMES = {"normal": {"loc": "mean", "scale": "std"}, "lognormal": {"loc": "mu", "scale": "sigma"}}
+"""Config key of each stored Distribution argument that is stored under another name (distributions.py)."""
+
+
+def _distribution_spec(kind: str, args) -> dict:
+    """The config table { dist = ..., ... } of a Distribution's canonical form [kind, [[key, value], ...]] (the
+    inverse of Distribution.read; a lognormal stores the logs of its truncation bounds)."""
+    names = _SPEC_NAMES.get(kind, {})
+    spec = {"dist": kind}
+    for key, value in args:
+        spec[names.get(key, key)] = math.exp(value) if kind == "lognormal" and key in ("low", "high") else value
+    return spec
+
+
+def read_manifest(out: Path) -> dict:
+    """manifest.json of a sweep folder; one-line InputError naming the file if it is missing, damaged or of
+    another format."""
+    path = Path(out) / "manifest.json"
+    if not path.is_file():
+        raise InputError(f"{str(path)!r} does not exist: {str(out)!r} is not an output folder of `flexwarp sweep`")
+    try:
+        man = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise InputError(f"{str(path)!r} is not a readable sweep manifest ({e})") from None
+    version = man.get("version") if isinstance(man, dict) else None
+    if version != MANIFEST_VERSION:
+        raise InputError(f"{str(path)!r} is a manifest of another format (version {version!r}, expected "
+                         f"{MANIFEST_VERSION})")
+    if not isinstance(man.get("config"), dict) or not isinstance(man.get("chunk"), int) or man["chunk"] < 1:
+        raise InputError(f"{str(path)!r} is damaged: expected 'config' (a table) and 'chunk' (an integer >= 1)")
+    return man
+
+
+def manifest_config(out: Path, man: dict) -> SweepConfig:
+    """The SweepConfig of a manifest's canonical config, read (and validated) like a config file."""
+    path = Path(out) / "manifest.json"
+    data = dict(man["config"])
+    try:
+        data["params"] = {k: _distribution_spec(kind, args) for k, (kind, args) in data.get("params", {}).items()}
+    except (AttributeError, TypeError, ValueError, OverflowError):
+        raise InputError(f"{str(path)!r} is damaged: 'config.params' is not the canonical form of a sweep's "
+                         "parameters") from None
+    return SweepConfig.from_dict(data, label=str(path))
+
+
+def _rows_of_results(path: Path, columns: list) -> list:
+    try:
+        with open(path, newline="") as f:
+            header = next(csv.reader(f), [])
+        rows = read_rows(path)
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise InputError(f"{str(path)!r} is not a readable results table ({e})") from None
+    if header != columns:
+        raise InputError(f"{str(path)!r} does not match its manifest.json: expected the columns {columns}, got "
+                         f"{header}")
+    return rows
+
+
+def read_folder(out) -> tuple[SweepConfig, list, str]:
+    """(config, rows, source) of a sweep folder: the rows of results.csv if the sweep got that far, else those of
+    the finished chunk files, every unfinished chunk's samples as status -1 rows ("not run"). source says which."""
+    out = Path(out)
+    man = read_manifest(out)
+    config = manifest_config(out, man)
+    columns = column_names(config)
+    if (out / "results.csv").exists():
+        return config, _rows_of_results(out / "results.csv", columns), "results.csv"
+    job = Job(config, man["chunk"])
+    done, todo = finished_chunks(out, job, columns)
+    rows = merged_rows(config, job, done, {})
+    return config, rows, f"chunks/ ({len(done)} of {job.n_chunks} chunks finished, no results.csv)"

@@ -1,5 +1,6 @@
 """The report of a sweep: Spearman influence of every parameter on every metric, the printed summary, and
-report/ (histograms.png, scatter.png, influence.png, influence.csv), axes labelled with units."""
+report/ (histograms.png, scatter.png, influence.png, influence.csv), axes labelled with units; written by the
+sweep itself, or rebuilt from a sweep folder by report_from_folder (`flexwarp plot DIR`)."""
 from __future__ import annotations
 
 import math
@@ -10,7 +11,7 @@ import numpy as np
 from flexwarp.io import atomic
 from flexwarp.studies.sweep.config import SweepConfig
 from flexwarp.studies.sweep.fields import BASE
-from flexwarp.studies.sweep.files import csv_text
+from flexwarp.studies.sweep.files import csv_text, read_folder
 from flexwarp.studies.sweep.metrics import METRIC_NAMES, METRICS, Column
 
 
@@ -114,10 +115,14 @@ def _influence_map(path, params, infl):
     atomic.savefig(fig, path, dpi=90)
 
 
-def write_report(out_dir, config: SweepConfig, rows) -> dict:
-    """Histograms, metric-vs-parameter scatter plots and the Spearman influence table (PNG, CSV); returns the
-    influence {param: {metric: rho}}."""
-    rep = Path(out_dir) / "report"
+REPORT_FILES = ("histograms.png", "scatter.png", "influence.png", "influence.csv")
+"""Files of report/ (scatter.png and influence.png only when the sweep samples parameters)."""
+
+
+def write_report(out_dir, config: SweepConfig, rows, report_dir=None) -> dict:
+    """Histograms, metric-vs-parameter scatter plots and the Spearman influence table (PNG, CSV) in report_dir
+    (default out_dir/report); returns the influence {param: {metric: rho}}."""
+    rep = Path(report_dir) if report_dir is not None else Path(out_dir) / "report"
     rep.mkdir(parents=True, exist_ok=True)
     atomic.remove_stale_temps(rep)
     params = config.param_names
@@ -134,3 +139,18 @@ def write_report(out_dir, config: SweepConfig, rows) -> dict:
     atomic.write_text(rep / "influence.csv", csv_text(["param"] + list(METRIC_NAMES),
                                                      [dict(param=p, **infl[p]) for p in params]))
     return infl
+
+
+def report_from_folder(out_dir, report_dir=None, what: str = "report folder") -> dict:
+    """Rebuilds the report of a finished or interrupted sweep folder from what it stores: the config of
+    manifest.json, the rows of results.csv (else of the finished chunk files, files.read_folder). Everything is
+    read and report_dir (default out_dir/report) checked writable (errors name `what`) before a file is written.
+    Returns report_dir, files (written), source (the rows' file), rows, influence and summary (the printed
+    summary of `flexwarp sweep`)."""
+    config, rows, source = read_folder(out_dir)
+    rep = Path(report_dir) if report_dir is not None else Path(out_dir) / "report"
+    atomic.check_writable(rep / "influence.csv", what)
+    infl = write_report(out_dir, config, rows, rep)
+    files = [f for f in REPORT_FILES if config.param_names or f in ("histograms.png", "influence.csv")]
+    return dict(report_dir=rep, files=files, source=source, rows=rows, influence=infl,
+                summary=summary_text(rows, config.param_names, infl))

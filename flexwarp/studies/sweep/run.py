@@ -13,11 +13,10 @@ from flexwarp.studies.sweep.config import SweepConfig
 from flexwarp.studies.sweep.fields import DEFAULT_CHUNK, DEFAULT_RETRIES, TOP
 from flexwarp.studies.sweep.files import (
     check_output,
-    chunk_path,
     column_names,
-    failed_chunk_rows,
+    finished_chunks,
+    merged_rows,
     start_output,
-    valid_chunk,
     write_chunk,
     write_failures,
     write_results,
@@ -98,32 +97,6 @@ def _plan(config, backend, chunk, retries, devices) -> _Plan:
     return _Plan(config, chunk, chunk_arg, retries, devices)
 
 
-def _finished_chunks(out: Path, job: Job, columns: list) -> tuple[dict, list]:
-    """{chunk: rows} of the valid chunk files, and the chunks still to run."""
-    done, todo = {}, []
-    for c in range(job.n_chunks):
-        path = chunk_path(out, c)
-        rows = valid_chunk(path, job.ids(c), columns) if path.exists() else None
-        if rows is None:
-            todo.append(c)
-        else:
-            done[c] = rows
-    return done, todo
-
-
-def _merged_rows(config, job, done_rows, failed) -> list:
-    """Exactly one row per sample, sorted by id; a failed chunk leaves status -1 rows (resume recomputes it)."""
-    rows = []
-    for c in range(job.n_chunks):
-        if c in done_rows:
-            rows.extend(done_rows[c])
-        else:
-            rows.extend(failed_chunk_rows(config, job, c, "; ".join(failed.get(c, ["not run"]))[-300:]))
-    rows.sort(key=lambda r: r["sample"])
-    assert [r["sample"] for r in rows] == list(range(job.n))
-    return rows
-
-
 def _run_chunks(plan, job, todo, backend, emit, fault_hook, ray_address, ray_num_gpus, ray_num_cpus):
     if not todo:
         return
@@ -155,7 +128,7 @@ def run_sweep(config: SweepConfig | dict | str | Path, out_dir, resume=False, ba
     check_samples(config, job.values)
     columns = column_names(config)
     start_output(out, config, job)
-    done_rows, todo = _finished_chunks(out, job, columns)
+    done_rows, todo = finished_chunks(out, job, columns)
     result = SweepResult(out, [], skipped_chunks=sorted(done_rows), config=config)
     n_done = sum(len(r) for r in done_rows.values())
     if done_rows and not quiet:
@@ -187,7 +160,7 @@ def run_sweep(config: SweepConfig | dict | str | Path, out_dir, resume=False, ba
         _run_chunks(plan, job, todo, backend, emit, fault_hook, ray_address, ray_num_gpus, ray_num_cpus)
     finally:
         bar.close()
-    result.rows = _merged_rows(config, job, done_rows, result.failed)
+    result.rows = merged_rows(config, job, done_rows, result.failed)
     write_results(out, config, result.rows)
     write_failures(out, result.failed, result.retried)
     result.influence = write_report(out, config, result.rows) if report else influence(result.rows,
