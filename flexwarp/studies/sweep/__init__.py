@@ -15,12 +15,12 @@ from flexwarp.studies.sweep.distributions import DISTRIBUTIONS, Distribution
 from flexwarp.studies.sweep.fields import SAMPLERS
 from flexwarp.studies.sweep.files import STATUS_CHUNK_FAILED, load_results, read_columns, read_rows
 from flexwarp.studies.sweep.metrics import METRIC_NAMES, METRICS, settling_time
-from flexwarp.studies.sweep.report import influence, write_report
+from flexwarp.studies.sweep.report import influence, report_from_folder, write_report
 from flexwarp.studies.sweep.run import SweepResult, run_sweep
 from flexwarp.studies.sweep.sampling import sample_values, unit_samples
 
 __all__ = [
     "DISTRIBUTIONS", "METRICS", "METRIC_NAMES", "SAMPLERS", "STATUS_CHUNK_FAILED", "Distribution", "Job",
-    "SweepConfig", "SweepResult", "influence", "load_results", "read_columns", "read_rows", "run_sweep",
-    "sample_values", "settling_time", "simulate_chunk", "unit_samples", "write_report",
+    "SweepConfig", "SweepResult", "influence", "load_results", "read_columns", "read_rows", "report_from_folder",
+    "run_sweep", "sample_values", "settling_time", "simulate_chunk", "unit_samples", "write_report",
 ]
