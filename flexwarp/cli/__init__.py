@@ -19,6 +19,7 @@ import importlib
 import os
 import sys
 
+import flexwarp
 from flexwarp.errors import InputError
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -48,20 +49,11 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("flexwarp")
-    except PackageNotFoundError:
-        return "unknown"
-
-
 def build_parser():
     p = Parser(prog="flexwarp", description="Batched flexible-manipulator simulation on Warp. Exit codes: 0 ok, "
                "1 internal error, 2 bad input, 3 an instance failed or nothing met the tolerance, 130 interrupted.",
                formatter_class=HelpFormatter)
-    p.add_argument("--version", action="version", version=f"flexwarp {_version()}")
+    p.add_argument("--version", action="version", version=f"flexwarp {flexwarp.__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
         mod = importlib.import_module(f"flexwarp.cli.{name}")
