@@ -7,7 +7,6 @@ import pytest
 from scene_cases import TWO_LINK
 
 from flexwarp.errors import InputError
-from flexwarp.io import readers
 from flexwarp.io import scene_schema as schema
 from flexwarp.io.common_fields import T_END
 from flexwarp.io.locate import Context, Where
@@ -93,13 +92,14 @@ def test_body_mass_load_and_initial_keys_are_the_declared_ones():
 ])
 def test_declared_bounds_are_read_in_the_loader_wording(field, value, expect):
     with pytest.raises(InputError) as e:
-        readers.read_field(Context("f.toml"), Where("t") / "x", field, value)
+        field.read(Context("f.toml"), Where("t") / "x", value)
     assert str(e.value).startswith(f"f.toml: t.x: expected {expect}, got ")
 
 
-def test_read_fields_fills_defaults_and_refuses_missing_required_keys():
+def test_table_read_fills_defaults_and_refuses_missing_required_keys():
     ctx, w = Context("f.toml"), Where("body", 0)
-    f = readers.read_fields(ctx, w, schema.BODY, {"name": "b", "mass": 1.0, "inertia": [1, 1, 1]})
+    f = schema.BODY.read(ctx, w, {"name": "b", "mass": 1.0, "inertia": [1, 1, 1]})
     assert f["free"] is False and f["position"].tolist() == [0, 0, 0] and "rotation" not in f
-    with pytest.raises(InputError, match=r"^f\.toml: body\[0\]: missing required key 'inertia'$"):
-        readers.read_fields(ctx, w, schema.BODY, {"name": "b", "mass": 1.0})
+    with pytest.raises(InputError, match=r"^f\.toml: body\[0\]: missing required key 'inertia' "
+                                         r"\(3 principal moments or a symmetric 3x3 matrix \[kg m\^2\]\)$"):
+        schema.BODY.read(ctx, w, {"name": "b", "mass": 1.0})

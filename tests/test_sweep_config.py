@@ -62,17 +62,17 @@ def test_config_errors_name_file_line_field_and_value(tmp_path):
     msg = _error(tmp_path, head + "tend = 1.0\n")
     assert msg.startswith(f"{tmp_path / 'bad.toml'}:2: ") and "unknown key 'tend'" in msg and "'t_end'" in msg
     msg = _error(tmp_path, head + "dt = -0.01\n")
-    assert ":2: dt: expected a number > 0, <= 1000 [s], got -0.01" in msg
+    assert ":2: dt: expected a positive number [s], got -0.01" in msg
     msg = _error(tmp_path, head + "[base]\nmodel = 'XF'\n")
     assert ":3: base.model: expected one of ['RR', 'RF', 'FR', 'FF'], got 'XF'" in msg
     msg = _error(tmp_path, head + "[base]\nE = -5.0\n")
-    assert ":3: base.E: expected a number > 0 [Pa], got -5.0" in msg
+    assert ":3: base.E: expected a positive number [Pa], got -5.0" in msg
     msg = _error(tmp_path, head + "[params]\nd_outer = { dist = 'beta' }\n")
     assert ":3: params.d_outer.dist: expected one of" in msg and "'beta'" in msg
     msg = _error(tmp_path, head + "[params]\nd_outer = { dist = 'uniform', low = 0.02 }\n")
     assert ":3: params.d_outer: missing required key 'high'" in msg
     msg = _error(tmp_path, head + "[params]\nE = { dist = 'normal', mean = 7e10, std = 0.0 }\n")
-    assert ":3: params.E.std: expected a number > 0, got 0.0" in msg
+    assert ":3: params.E.std: expected a positive number, got 0.0" in msg
     msg = _error(tmp_path, head + "[params]\nd_outr = { dist = 'uniform', low = 0.02, high = 0.04 }\n")
     assert "params.d_outr: unknown key 'd_outr' (did you mean 'd_outer'?)" in msg
     msg = _error(tmp_path, head + "[params]\nmodel = { dist = 'choice', values = [1] }\n")
@@ -114,7 +114,7 @@ def test_bad_input_exits_2_in_one_line(tmp_path, capsys):
     assert cli_main(["sweep", str(good), "--out", str(blocker / "o"), "--quiet"]) == 2  # checked before the run
     assert "--out" in capsys.readouterr().err
     assert cli_main(["sweep", str(good), "--out", str(tmp_path / "o"), "--chunk", "0"]) == 2
-    assert "--chunk: expected an integer >= 1" in capsys.readouterr().err
+    assert "--chunk: expected an integer in 1..16777216, got 0" in capsys.readouterr().err
     assert cli_main(["sweep", str(good), "--out", str(tmp_path / "o"), "--device", "nodevice"]) == 2
     assert not (tmp_path / "o").exists()
 

@@ -2,12 +2,14 @@
 (formulation Sec. 4.4 for the drive laws)."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from flexwarp.builder import Drive
-from flexwarp.io import readers
-from flexwarp.io.scene_schema import DRIVES
-from flexwarp.kernels.codes import DRIVE_LABELS, DriveKind
+from flexwarp.io.scene_schema import DRIVE_TYPE, DRIVES
+from flexwarp.io.schema import Field
+from flexwarp.kernels.codes import DriveKind
 
 _MAKE = {
     DriveKind.REST_TO_REST: lambda v: Drive.rest_to_rest(v["amplitude"], v["duration"], v["q0"]),
@@ -23,10 +25,10 @@ def parse_one_drive(ctx, where, d) -> Drive:
     if not isinstance(d, dict):
         raise ctx.expected(where, "a drive table {type = \"rest_to_rest\", amplitude, duration}", d)
     if "type" not in d:
-        raise ctx.fail(where, f"missing required key 'type' (one of {list(DRIVE_LABELS)})")
+        raise ctx.fail(where, f"missing required key 'type' ({DRIVE_TYPE.expected()})")
     label = d["type"].replace("-", "_") if isinstance(d["type"], str) else d["type"]
-    kind = DriveKind.from_label(readers.read_string(ctx, where / "type", label, DRIVE_LABELS))
-    values = readers.read_fields(ctx, where, DRIVES[kind], {**d, "type": label})
+    kind = DriveKind.from_label(DRIVE_TYPE.read(ctx, where / "type", label))
+    values = DRIVES[kind].read(ctx, where, {**d, "type": label})
     return _MAKE[kind](values)
 
 
@@ -45,10 +47,17 @@ def parse_drive(ctx, where, v, ncoord, kind):
     return parse_one_drive(ctx, where, v)
 
 
-def read_coordinates(ctx, where, v, k, unit, nonneg=False) -> np.ndarray:
-    """A number (all k coordinates) or a list of k numbers."""
+def read_declared_coordinates(ctx, where, v, k, field: Field) -> np.ndarray:
+    """A number (all k coordinates) or a list of k numbers, each within the bounds of `field` (a "coordinates"
+    field of flexwarp.io.scene_schema: damping, q_init, qdot_init)."""
+    one = dataclasses.replace(field, type="float")
     if isinstance(v, list):
         if len(v) != k:
-            raise ctx.expected(where, f"a number or a list of {k} numbers [{unit}]", v)
-        return np.array([readers.read_number(ctx, where / i, x, nonneg=nonneg, unit=unit) for i, x in enumerate(v)])
-    return np.full(k, readers.read_number(ctx, where, v, nonneg=nonneg, unit=unit))
+            raise ctx.expected(where, f"a number or a list of {k} numbers [{field.unit}]", v)
+        return np.array([one.read(ctx, where / i, x) for i, x in enumerate(v)])
+    return np.full(k, one.read(ctx, where, v))
+
+
+def read_coordinates(ctx, where, v, k, unit) -> np.ndarray:
+    """Unbounded coordinates (initial values) in `unit`: read_declared_coordinates of a field without bounds."""
+    return read_declared_coordinates(ctx, where, v, k, Field("coordinates", "float", unit))

@@ -134,12 +134,12 @@ class Context:
     """Source label and locator: builds the InputError messages."""
 
     def __init__(self, label: str = "<scene>", text: str | None = None):
-        self.label = label
+        self.label = label  # "": no source (values given through the Python API); messages start at the field
         self.loc = Locator(text)
 
     def prefix(self, where: Where | None) -> str:
         n = self.loc.line(where) if where is not None else None
-        return f"{self.label}:{n}: " if n else f"{self.label}: "
+        return f"{self.label}:{n}: " if n else (f"{self.label}: " if self.label else "")
 
     def fail(self, where: Where | None, message: str) -> InputError:
         field = f"{where}: " if where is not None and str(where) else ""

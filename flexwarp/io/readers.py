@@ -1,8 +1,7 @@
 """Typed readers of TOML values: each returns a validated Python value or raises the located InputError.
 
-`read_field` / `read_fields` read the fields declared with flexwarp.io.schema (Field, Table) in the wording of
-these readers ("a positive number [m]", "an integer in 1..10000"); values of types they do not know (node
-references, sections, drives, ...) are returned unchanged for the table's own reader.
+They check types and shapes only; the bounds of a declared field are flexwarp.io.schema's (Field.read reads a
+declared field through these readers, then checks its bounds).
 """
 from __future__ import annotations
 
@@ -25,41 +24,33 @@ def read_table(ctx, where, value, what="a table"):
     return value
 
 
-def check_keys(ctx, where, d, allowed, required=()):
-    """Unknown keys (with a did-you-mean) and missing required keys are located errors."""
+def check_keys(ctx, where, d, allowed):
+    """An unknown key is a located error (with a did-you-mean)."""
     for k in d:
         if k not in allowed:
             close = difflib.get_close_matches(str(k), allowed, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ctx.fail(where / k, f"unknown key {k!r}{hint}; expected one of: {', '.join(allowed)}")
-    for k in required:
-        if k not in d:
-            raise ctx.fail(where, f"missing required key {k!r}")
 
 
 def is_number(v):
     return isinstance(v, (int, float)) and not isinstance(v, bool) and not (isinstance(v, int) and abs(v) > MAX_INT)
 
 
-def read_number(ctx, where, v, *, positive=False, nonneg=False, unit=""):
+def read_number(ctx, where, v, unit=""):
+    """A finite number (not a bool, no integer beyond MAX_INT) as a float."""
     u = f" [{unit}]" if unit else ""
     if not is_number(v):
         raise ctx.expected(where, f"a number{u}", v)
     if not math.isfinite(v):
         raise ctx.expected(where, f"a finite number{u}", v)
-    if positive and not v > 0:
-        raise ctx.expected(where, f"a positive number{u}", v)
-    if nonneg and not v >= 0:
-        raise ctx.expected(where, f"a number >= 0{u}", v)
     return float(v)
 
 
-def read_integer(ctx, where, v, lo=None, hi=None):
+def read_integer(ctx, where, v):
+    """An integer (not a bool); its bounds, MAX_INT included, are the declared field's."""
     if not isinstance(v, int) or isinstance(v, bool):
         raise ctx.expected(where, "an integer", v)
-    if (lo is not None and v < lo) or (hi is not None and v > hi):
-        rng = f">= {lo}" if hi is None else f"in {lo}..{hi}"
-        raise ctx.expected(where, f"an integer {rng}", v)
     return v
 
 
@@ -162,83 +153,3 @@ def read_array_of_tables(ctx, data, key):
         if not isinstance(item, dict):
             raise ctx.expected(Where(key, i), "a table", item)
     return v
-
-
-# ---- declared fields (flexwarp.io.schema.Field) ----
-def _unit(field) -> str:
-    return "" if field.unit in ("", "-") else field.unit
-
-
-def read_bounded_number(ctx, where, field, v) -> float:
-    """A float field within its bounds. The message names the bound that fails: "a positive number [s]" (or
-    ">= 0") for a zero lower bound, otherwise the whole interval ("a number in [0, 1]")."""
-    unit = _unit(field)
-    x = read_number(ctx, where, v, unit=unit)
-    if field.within(x):
-        return x
-    lo, hi = field.low, field.high
-    below = lo is not None and (x <= lo if field.low_open else x < lo)
-    if below and (lo == 0 or hi is None):
-        if lo == 0:
-            what = "a positive number" if field.low_open else "a number >= 0"
-        else:
-            what = f"a number {'>' if field.low_open else '>='} {lo:g}"
-    elif lo is None:
-        what = f"a number {'<' if field.high_open else '<='} {hi:g}"
-    else:
-        what = f"a number in {'(' if field.low_open else '['}{lo:g}, {hi:g}{')' if field.high_open else ']'}"
-    raise ctx.expected(where, what + (f" [{unit}]" if unit else ""), v)
-
-
-def read_field(ctx, where, field, v):
-    """Validated value of a declared field; types read by the table's own code come back unchanged."""
-    t = field.type
-    if t == "float":
-        return read_bounded_number(ctx, where, field, v)
-    if t == "int":
-        lo = None if field.low is None else int(field.low) + (1 if field.low_open else 0)
-        hi = None if field.high is None else int(field.high) - (1 if field.high_open else 0)
-        return read_integer(ctx, where, v, lo, hi)
-    if t == "bool":
-        return read_bool(ctx, where, v)
-    if t == "str":
-        return read_string(ctx, where, v)
-    if t == "choice":
-        return read_string(ctx, where, v, field.choices)
-    if t == "vec3":
-        return read_vector(ctx, where, v, 3, _unit(field))
-    if t == "direction":
-        return read_vector(ctx, where, v, 3, _unit(field), nonzero=True)
-    if t == "name":
-        return read_name(ctx, where, v)
-    if t == "rotation":
-        return read_rotation(ctx, where, v)
-    if t == "inertia":
-        return read_inertia(ctx, where, v, positive=field.low_open)
-    if t == "table":
-        return read_table(ctx, where, v)
-    return v
-
-
-def read_fields(ctx, where, table, data) -> dict:
-    """Every field of a declared Table from a TOML table: unknown keys and missing required keys first (located,
-    with a did-you-mean), then each field present in declaration order; defaults fill the others. Fields
-    without a default (OPTIONAL) that are absent are absent from the result."""
-    data = read_table(ctx, where, data)
-    check_keys(ctx, where, data, table.keys, [f.name for f in table.fields if f.required])
-    out = {}
-    for f in table.fields:
-        if f.name in data:
-            out[f.name] = read_field(ctx, where / f.name, f, data[f.name])
-        elif f.default is not None and not f.required:
-            out[f.name] = read_field(ctx, where / f.name, f, f.default)
-    return out
-
-
-# the former private names, still read by flexwarp.io.schema and flexwarp.studies.sweep (kept until they use the
-# public ones above)
-_table, _check_keys, _is_num, _number, _integer, _string = (read_table, check_keys, is_number, read_number,
-                                                            read_integer, read_string)
-_bool, _vector, _matrix, _rotation, _inertia, _name = read_bool, read_vector, read_matrix, read_rotation, \
-    read_inertia, read_name
-_array_of_tables = read_array_of_tables

@@ -101,7 +101,7 @@ def load_scene(path_or_text, base_dir=None, check=True):
     data, text, label, base = read_source(path_or_text, base_dir)
     ctx = Context(label, text)
     readers.check_keys(ctx, Where(""), data, TOP_KEYS)
-    scene = readers.read_fields(ctx, Where("scene"), SCENE, data.get("scene", {}))
+    scene = SCENE.read(ctx, Where("scene"), data.get("scene", {}))
     name = scene.get("name", Path(label).stem if label != "<scene>" else "scene")
     b = SceneBuilder(gravity=scene["gravity"], inertia=scene["inertia"])
     sc = SceneContext(ctx, data, b, SceneInfo(name=name, source=label), base)

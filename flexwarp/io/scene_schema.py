@@ -3,10 +3,11 @@
 The loader (flexwarp.io.scene_loader and the table readers) reads through these declarations, and the field tables
 of docs/scene_format.md are generated from them: ``python -m flexwarp.io.scene_schema`` rewrites the blocks
 between ``<!-- generated: KEY -->`` and ``<!-- end generated -->`` (``--check`` only reports a stale file; the
-test suite fails on one). Types beyond flexwarp.io.schema's: ``direction`` (a non-zero 3-vector), ``node
-reference``, ``node or ground``, ``section``, ``material``, ``drive``, ``coordinates`` (a number, or one per
-joint coordinate), ``frames`` (a list of node references), ``6x6`` (6 diagonal values or a symmetric positive
-definite 6x6 matrix).
+test suite fails on one). Field.read validates every declared field it knows, ``direction`` (a non-zero
+3-vector) and ``6x6`` (6 diagonal values or a symmetric positive definite 6x6 matrix) included; the table
+readers resolve the scene's own types: ``node reference``, ``node or ground``, ``section``, ``material``,
+``drive``, ``coordinates`` (a number, or one per joint coordinate, within the field's bounds) and ``frames`` (a
+list of node references).
 """
 from __future__ import annotations
 
@@ -44,24 +45,24 @@ MATERIAL = Table("materials.NAME", (
 ), doc="A material table, inline (`material = { E = 7e10, nu = 0.3, rho = 2700 }`) or named.")
 
 SECTION_KINDS = ("tube", "circle", "rectangle", "user")
-_SECTION_TYPE = Field("type", "choice", "", REQUIRED, choices=SECTION_KINDS, doc="section kind")
+SECTION_TYPE = Field("type", "choice", "", REQUIRED, choices=SECTION_KINDS, doc="section kind")
 SECTIONS = {
     "tube": Table("sections.NAME", (
-        _SECTION_TYPE,
+        SECTION_TYPE,
         Field("d_outer", "float", "m", REQUIRED, low=0.0, low_open=True, doc="outer diameter"),
         Field("d_inner", "float", "m", REQUIRED, low=0.0, doc="inner diameter, < d_outer"),
     ), doc='`type = "tube"`: hollow circle, Cowper shear coefficient.'),
     "circle": Table("sections.NAME", (
-        _SECTION_TYPE,
+        SECTION_TYPE,
         Field("d", "float", "m", REQUIRED, low=0.0, low_open=True, doc="diameter"),
     ), doc='`type = "circle"`: solid circle.'),
     "rectangle": Table("sections.NAME", (
-        _SECTION_TYPE,
+        SECTION_TYPE,
         Field("width", "float", "m", REQUIRED, low=0.0, low_open=True, doc="along local y"),
         Field("height", "float", "m", REQUIRED, low=0.0, low_open=True, doc="along local z"),
     ), doc='`type = "rectangle"`: solid rectangle, St-Venant torsion.'),
     "user": Table("sections.NAME", (
-        _SECTION_TYPE,
+        SECTION_TYPE,
         Field("stiffness", "6x6", "N, N m^2", REQUIRED, doc="sectional stiffness [axial, shear y, shear z, torsion, "
                                                             "bending y, bending z]"),
         Field("mass", "6x6", "kg/m, kg m", REQUIRED, doc="sectional mass, same order (no material needed)"),
@@ -69,22 +70,22 @@ SECTIONS = {
 }
 
 # ---- drives (joint.drive, urdf_joints.JOINT.drive) ----
-_DRIVE_TYPE = Field("type", "choice", "", REQUIRED, choices=DRIVE_LABELS, doc='drive kind ("rest-to-rest" accepted)')
+DRIVE_TYPE = Field("type", "choice", "", REQUIRED, choices=DRIVE_LABELS, doc='drive kind ("rest-to-rest" accepted)')
 _Q0 = Field("q0", "float", ROTATION_OR_TRANSLATION, 0.0, doc="q(0): the configuration in the file is the one at q0")
 _AMPLITUDE = Field("amplitude", "float", ROTATION_OR_TRANSLATION, REQUIRED, doc="travel")
 _DURATION = Field("duration", "float", "s", REQUIRED, low=0.0, low_open=True, doc="time T of the motion")
 DRIVES = {
-    DriveKind.REST_TO_REST: Table("drive", (_DRIVE_TYPE, _AMPLITUDE, _DURATION, _Q0),
+    DriveKind.REST_TO_REST: Table("drive", (DRIVE_TYPE, _AMPLITUDE, _DURATION, _Q0),
                                   doc="q0 + amplitude (t/T - sin(2 pi t/T)/(2 pi)) for t < T, then held."),
     DriveKind.CONSTANT_VELOCITY: Table("drive", (
-        _DRIVE_TYPE, Field("rate", "float", "rad/s or m/s", REQUIRED, doc="dq/dt"), _Q0), doc="q0 + rate t."),
+        DRIVE_TYPE, Field("rate", "float", "rad/s or m/s", REQUIRED, doc="dq/dt"), _Q0), doc="q0 + rate t."),
     DriveKind.SINE: Table("drive", (
-        _DRIVE_TYPE, _AMPLITUDE, Field("rate", "float", "rad/s (angular frequency)", REQUIRED, doc="angular frequency"),
+        DRIVE_TYPE, _AMPLITUDE, Field("rate", "float", "rad/s (angular frequency)", REQUIRED, doc="angular frequency"),
         _Q0, Field("phase", "float", "rad", 0.0, doc="phase at t = 0")), doc="q0 + amplitude sin(rate t + phase)."),
     DriveKind.SPINUP: Table("drive", (
-        _DRIVE_TYPE, Field("rate", "float", "rad/s or m/s", REQUIRED, doc="final rate"), _DURATION, _Q0),
+        DRIVE_TYPE, Field("rate", "float", "rad/s or m/s", REQUIRED, doc="final rate"), _DURATION, _Q0),
         doc="Simo-Vu-Quoc spin-up to `rate` in `duration`."),
-    DriveKind.TARGET: Table("drive", (_DRIVE_TYPE, _Q0), doc="written each step into State.drive_target (API use)."),
+    DriveKind.TARGET: Table("drive", (DRIVE_TYPE, _Q0), doc="written each step into State.drive_target (API use)."),
 }
 assert tuple(d.label for d in DRIVES) == DRIVE_LABELS
 

@@ -13,7 +13,7 @@ from flexwarp.builder import beam_frame
 from flexwarp.errors import InputError
 from flexwarp.io import readers
 from flexwarp.io import scene_schema as schema
-from flexwarp.io.drive_tables import parse_drive, read_coordinates
+from flexwarp.io.drive_tables import parse_drive, read_declared_coordinates
 from flexwarp.io.locate import Where
 from flexwarp.io.scene_spec import RecordSpec, SolverSpec
 from flexwarp.io.section_tables import parse_section_material
@@ -26,7 +26,7 @@ def _flexible_links(sc, flexible) -> dict:
     flex = {}
     for link, spec in flexible.items():
         w = Where(f"flexible.{link}")
-        f = readers.read_fields(sc.ctx, w, schema.FLEXIBLE, spec)
+        f = schema.FLEXIBLE.read(sc.ctx, w, spec)
         sec, mat = parse_section_material(sc.ctx, w, spec, sc.sections, sc.materials)
         flex[link] = dict(section=sec, material=mat, elements=f["elements"])
         for key in ("end", "normal"):
@@ -40,7 +40,7 @@ def _urdf_joint_options(sc, urdf_joints):
     drives, damping, q_init = {}, {}, {}
     for jn, spec in urdf_joints.items():
         w = Where(f"urdf_joints.{jn}")
-        f = readers.read_fields(sc.ctx, w, schema.URDF_JOINT, spec)
+        f = schema.URDF_JOINT.read(sc.ctx, w, spec)
         if "drive" in f:
             drives[jn] = (w / "drive", f["drive"])
         if "damping" in f:
@@ -83,7 +83,7 @@ def read_urdf(sc, scene_fields):
 def read_bodies(sc):
     for i, it in enumerate(readers.read_array_of_tables(sc.ctx, sc.data, "body")):
         w = Where("body", i)
-        f = readers.read_fields(sc.ctx, w, schema.BODY, it)
+        f = schema.BODY.read(sc.ctx, w, it)
         node = sc.ctx.wrap(w, sc.b.add_body, f["mass"], f["inertia"], f["position"], f.get("rotation", np.eye(3)),
                            name=f["name"])
         sc.define(w, f["name"], ("body", node))
@@ -124,7 +124,7 @@ def _shares_frame(b, at, pose) -> bool:
 
 def _read_beam(sc, i, it):
     ctx, b, w = sc.ctx, sc.b, Where("beam", i)
-    f = readers.read_fields(ctx, w, schema.BEAM, it)
+    f = schema.BEAM.read(ctx, w, it)
     name = f["name"]
     if name in sc.refs:
         raise ctx.fail(w / "name", f"duplicate name {name!r} (already used by {sc.owner_where.get(name)}); "
@@ -159,7 +159,7 @@ def read_beams(sc):
 def read_masses(sc):
     for i, it in enumerate(readers.read_array_of_tables(sc.ctx, sc.data, "mass")):
         w = Where("mass", i)
-        f = readers.read_fields(sc.ctx, w, schema.MASS, it)
+        f = schema.MASS.read(sc.ctx, w, it)
         node = sc.node(w / "at", f["at"])
         sc.ctx.wrap(w, sc.b.add_mass, node, f["mass"], f.get("inertia"), f["offset"])
 
@@ -175,8 +175,7 @@ def _joint_coordinates(sc, w, it, f, kind, k):
     coords = {}
     for key in ("damping", "q_init", "qdot_init"):
         if key in it:
-            fld = schema.JOINT[key]
-            coords[key] = read_coordinates(ctx, w / key, it[key], k, fld.unit, nonneg=fld.low == 0)
+            coords[key] = read_declared_coordinates(ctx, w / key, it[key], k, schema.JOINT[key])
     drive = parse_drive(ctx, w / "drive", it["drive"], k, kind) if "drive" in it else None
     if drive is not None and "q_init" in it:
         raise ctx.expected(w / "q_init", "no q_init on a driven joint (use drive.q0)", it["q_init"])
@@ -193,7 +192,7 @@ def _joint_coordinates(sc, w, it, f, kind, k):
 
 def _read_joint(sc, i, it, joint_names):
     ctx, b, w = sc.ctx, sc.b, Where("joint", i)
-    f = readers.read_fields(ctx, w, schema.JOINT, it)
+    f = schema.JOINT.read(ctx, w, it)
     kind = f["type"]
     k = JointType.from_label(kind).ncoord
     name = f.get("name", f"joint{i}")
@@ -228,7 +227,7 @@ def read_joints(sc):
 def read_loads(sc):
     for i, it in enumerate(readers.read_array_of_tables(sc.ctx, sc.data, "load")):
         w = Where("load", i)
-        f = readers.read_fields(sc.ctx, w, schema.LOAD, it)
+        f = schema.LOAD.read(sc.ctx, w, it)
         node = sc.node(w / "at", f["at"])
         if "force" not in it and "moment" not in it:
             raise sc.ctx.fail(w, "missing 'force' [N] or 'moment' [N m]")
@@ -238,7 +237,7 @@ def read_loads(sc):
 # ---- [initial] and [[initial.velocity]] ----
 def read_initial(sc):
     ctx, b, wi = sc.ctx, sc.b, Where("initial")
-    f = readers.read_fields(ctx, wi, schema.INITIAL, sc.data.get("initial", {}))
+    f = schema.INITIAL.read(ctx, wi, sc.data.get("initial", {}))
     if "omega" in f or "point" in f:
         b.set_rotation_about(f.get("omega", np.zeros(3)), f.get("point", np.zeros(3)))
     vel = f.get("velocity", [])
@@ -246,7 +245,7 @@ def read_initial(sc):
         raise ctx.expected(wi / "velocity", "an array of tables [[initial.velocity]]", vel)
     for i, it in enumerate(vel):
         w = Where("initial.velocity", i)
-        v = readers.read_fields(ctx, w, schema.VELOCITY, it)
+        v = schema.VELOCITY.read(ctx, w, it)
         target = sc.node(w / "at", v["at"], allow_beam=True)
         for n in (target.nodes if hasattr(target, "nodes") else [target]):
             r = b.node_pose[n][:3, :3]
@@ -271,7 +270,7 @@ def _default_frames(sc):
 
 def read_record(sc) -> RecordSpec:
     wr = Where("record")
-    f = readers.read_fields(sc.ctx, wr, schema.RECORD, sc.data.get("record", {}))
+    f = schema.RECORD.read(sc.ctx, wr, sc.data.get("record", {}))
     if "frames" not in f:
         frames, nodes = _default_frames(sc)
         return RecordSpec(frames, nodes, f["every"])
@@ -284,6 +283,6 @@ def read_record(sc) -> RecordSpec:
 
 # ---- [solver] ----
 def read_solver(sc) -> SolverSpec:
-    f = readers.read_fields(sc.ctx, Where("solver"), schema.SOLVER, sc.data.get("solver", {}))
+    f = schema.SOLVER.read(sc.ctx, Where("solver"), sc.data.get("solver", {}))
     t_end = f.pop("t_end")
     return SolverSpec(sc.ctx.wrap(Where("solver"), SolverOptions, **f), t_end)

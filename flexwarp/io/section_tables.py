@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import difflib
 
-from flexwarp.io import readers
 from flexwarp.io.locate import Where
-from flexwarp.io.scene_schema import MATERIAL, SECTION_KINDS, SECTIONS
+from flexwarp.io.scene_schema import MATERIAL, SECTION_TYPE, SECTIONS
 from flexwarp.sections import MATERIALS, Material, Section
 
 
@@ -24,7 +23,7 @@ def parse_material(ctx, where, v, named=None) -> Material:
         raise ctx.expected(where, f"a material name from {choices} or a table {{E, nu, rho}}{hint}", v)
     if not isinstance(v, dict):
         raise ctx.expected(where, "a material name or a table {E, nu, rho}", v)
-    f = readers.read_fields(ctx, where, MATERIAL, v)
+    f = MATERIAL.read(ctx, where, v)
     return ctx.wrap(where, Material, f["E"], f["nu"], f["rho"], f.get("G"))
 
 
@@ -43,13 +42,11 @@ def parse_section(ctx, where, v, nu, named=None) -> Section:
     if not isinstance(v, dict):
         raise ctx.expected(where, "a section table {type = \"tube\", d_outer, d_inner} or a section name", v)
     if "type" not in v:
-        raise ctx.fail(where, f"missing required key 'type' (one of {list(SECTION_KINDS)})")
-    kind = readers.read_string(ctx, where / "type", v["type"], SECTION_KINDS)
-    f = readers.read_fields(ctx, where, SECTIONS[kind], v)
+        raise ctx.fail(where, f"missing required key 'type' ({SECTION_TYPE.expected()})")
+    kind = SECTION_TYPE.read(ctx, where / "type", v["type"])
+    f = SECTIONS[kind].read(ctx, where, v)
     if kind == "user":
-        k = readers.read_spd6(ctx, where / "stiffness", v["stiffness"], "[N, N m^2]")
-        m = readers.read_spd6(ctx, where / "mass", v["mass"], "[kg/m, kg m]")
-        return ctx.wrap(where, Section.user, k, m)
+        return ctx.wrap(where, Section.user, f["stiffness"], f["mass"])
     if kind == "tube":
         if f["d_inner"] >= f["d_outer"]:
             raise ctx.expected(where / "d_inner", f"d_inner < d_outer = {v['d_outer']!r} [m]", v["d_inner"])

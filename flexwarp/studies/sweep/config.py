@@ -106,7 +106,7 @@ def read_config(ctx: Context, data) -> SweepConfig:
 def read_base(ctx: Context, data) -> dict:
     """[base]: the fields given (defaults are left to TwoLinkSpec), typed and within their bounds."""
     where = Where("base")
-    given = readers._table(ctx, where, data)
+    given = readers.read_table(ctx, where, data)
     base = {k: v for k, v in BASE.read(ctx, where, given).items() if k in given}
     if "gravity" in base:
         base["gravity"] = tuple(float(x) for x in base["gravity"])
@@ -128,12 +128,12 @@ def _material(ctx: Context, where: Where, value):
 def read_params(ctx: Context, data) -> dict:
     """[params]: name -> Distribution, in configuration order."""
     where = Where("params")
-    data = readers._table(ctx, where, data)
+    data = readers.read_table(ctx, where, data)
     params = {}
     for name, spec in data.items():
         if name in BASE.keys and name not in SAMPLED_NAMES:
             raise ctx.fail(where / name, f"not a sampleable field (sampleable: {', '.join(SAMPLED_NAMES)})")
-        readers._check_keys(ctx, where, {name: spec}, PARAMS.keys)
+        readers.check_keys(ctx, where, {name: spec}, PARAMS.keys)
         params[name] = Distribution.read(ctx, where / name, spec)
     return params
 
@@ -155,7 +155,7 @@ def _check_exclusive(ctx: Context, base: dict, params: dict):
 def _sample_count(ctx: Context, top: dict, params: dict) -> int:
     if top["sampler"] != "grid":
         if "samples" not in top:
-            raise ctx.fail(_TOP, "missing required key 'samples' (an integer >= 1)")
+            raise ctx.fail(_TOP, f"missing required key 'samples' ({TOP['samples'].expected()})")
         return top["samples"]
     size = 1
     for name, d in params.items():

@@ -48,6 +48,9 @@ DIST_TABLES = {
 }
 """Keys of each distribution kind (the `dist` key included)."""
 
+_VALUE = Field("values", "float", doc="one of the values of a choice")
+_WEIGHT = Field("weights", "float", low=0.0, doc="one of the weights of a choice")
+
 
 @dataclass(frozen=True)
 class Distribution:
@@ -63,9 +66,9 @@ class Distribution:
     @staticmethod
     def read(ctx: Context, where: Where, spec) -> "Distribution":
         """Validated distribution from a TOML table (located one-line errors)."""
-        spec = readers._table(ctx, where, spec, "a table { dist = ..., ... }")
+        spec = readers.read_table(ctx, where, spec, "a table { dist = ..., ... }")
         if "dist" not in spec:
-            raise ctx.fail(where, f"missing required key 'dist' (one of {list(DISTRIBUTIONS)})")
+            raise ctx.fail(where, f"missing required key 'dist' ({DIST.expected()})")
         kind = DIST.read(ctx, where / "dist", spec["dist"])
         v = DIST_TABLES[kind].read(ctx, where, spec)
         reader = {"uniform": _uniform, "normal": _normal, "lognormal": _lognormal, "choice": _choice}[kind]
@@ -144,12 +147,12 @@ def _choice(ctx, where, v) -> dict:
     vals = v["values"]
     if not isinstance(vals, list) or not vals:
         raise ctx.expected(where / "values", "a non-empty list of numbers", vals)
-    a = dict(values=tuple(readers._number(ctx, where / "values" / i, x) for i, x in enumerate(vals)))
+    a = dict(values=tuple(_VALUE.read(ctx, where / "values" / i, x) for i, x in enumerate(vals)))
     if "weights" in v:
         w = v["weights"]
         if not isinstance(w, list) or len(w) != len(vals):
             raise ctx.expected(where / "weights", f"a list of {len(vals)} numbers", w)
-        w = tuple(readers._number(ctx, where / "weights" / i, x, nonneg=True) for i, x in enumerate(w))
+        w = tuple(_WEIGHT.read(ctx, where / "weights" / i, x) for i, x in enumerate(w))
         if sum(w) <= 0:
             raise ctx.expected(where / "weights", "weights >= 0 with a positive sum", list(w))
         a["weights"] = w

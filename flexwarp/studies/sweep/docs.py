@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from flexwarp.io.schema import Table
+from flexwarp.io.schema import Table, markdown_cell
 from flexwarp.studies.sweep.distributions import DIST_TABLES
 from flexwarp.studies.sweep.fields import BASE, DEFAULT_CHUNK, MATERIAL, PARAMS, TOP
 from flexwarp.studies.sweep.files import DERIVED_COLUMNS, ID_COLUMNS, STATUS_COLUMNS
@@ -104,11 +104,6 @@ def _section(table: Table, title: str) -> str:
     return f"{title}\n\n{body}"
 
 
-def _cell(text: str) -> str:
-    """Text for a Markdown table cell (|x| stays inside its cell)."""
-    return text.replace("|", r"\|")
-
-
 def _columns_table() -> str:
     rows = list(ID_COLUMNS) + [Column("<param>", "its unit", "each sampled parameter, in [params] order "
                                                            "(units in the [base] table)")]
@@ -118,7 +113,7 @@ def _columns_table() -> str:
              "(without `chunk`). The deflection is d(t) = tip - rigid tip, the rigid tip being where rigid links "
              "of the same lengths put it at the same joint angles (joint-1 drive angle, State.q elbow angle).", "",
              "| column | unit | meaning |", "|---|---|---|"]
-    lines += [f"| `{c.name}` | {c.unit or '-'} | {_cell(c.meaning)} |" for c in rows]
+    lines += [f"| `{c.name}` | {c.unit or '-'} | {markdown_cell(c.meaning)} |" for c in rows]
     return "\n".join(lines) + "\n"
 
 
