@@ -39,8 +39,9 @@ TYPE_TEXT = {
 
 _EXPECTED = {
     "bool": "true or false", "str": "a string", "vec3": "a list of 3 numbers", "vec6": "a list of 6 numbers",
-    "direction": "a non-zero 3-vector", "name": "a name", "rotation": "a rotation vector [rad] or a 3x3 rotation matrix",
-    "inertia": "3 principal moments or a symmetric 3x3 matrix", "table": "a table",
+    "direction": "a non-zero 3-vector", "name": "a name", "table": "a table",
+    "rotation": "a rotation vector [rad] or a 3x3 rotation matrix",
+    "inertia": "3 principal moments or a symmetric 3x3 matrix",
     "6x6": "6 diagonal values or a symmetric positive definite 6x6 matrix",
 }
 """What a value of each type read here must be (types not listed are read by the table's own code)."""
