@@ -71,7 +71,7 @@ def _check_option(f, value, option: str):
     try:
         f.check(value, option)
     except InputError:
-        raise InputError(f"{option}: expected {f.expected()}, got {value!r}") from None
+        raise InputError(f"{option}: expected {f.expected(value)}, got {value!r}") from None
 
 
 def _plan(config, backend, chunk, retries, devices) -> _Plan:
