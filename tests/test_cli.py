@@ -86,14 +86,14 @@ def test_top_level_help_names_every_command(capsys):
 
 
 @pytest.mark.parametrize("argv,message", [
-    (["two-link", "--dt", "-1"], "--dt must be a positive number, got -1"),
+    (["two-link", "--dt", "-1"], "--dt: expected a positive number [s], got -1"),
     (["two-link", "--dt", "abc"], "argument --dt: invalid float value: 'abc'"),
     (["two-link", "--frobnicate"], "unrecognized arguments: --frobnicate"),
     (["two-link", "--model", "QF"], "--model: expected RR, RF, FR or FF"),
     (["two-link", "--study", "--steps", "0.1,x"], "--steps must be comma-separated numbers"),
     (["two-link", "--study", "--out", "x.npz"], "--out belong to one run"),
     (["two-link", "--resume"], "--resume belongs to --study"),
-    (["two-link", "--batch", "0"], "--batch must be >= 1, got 0"),
+    (["two-link", "--batch", "0"], "--batch: expected an integer in 1..16777216, got 0"),
     (["no-such-command"], "invalid choice: 'no-such-command'"),
     ([], "the following arguments are required: COMMAND"),
 ])

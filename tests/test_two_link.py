@@ -101,7 +101,7 @@ def test_study_writes_table_and_figure(tmp_path, capsys, device):
 
 def test_bad_cli_input_is_a_clear_error(capsys):
     assert main(["two-link", "--dt", "-1"]) == 2
-    assert "--dt must be a positive number, got -1" in capsys.readouterr().err
+    assert "--dt: expected a positive number [s], got -1" in capsys.readouterr().err
 
 
 def test_unavailable_device_is_a_clear_error(capsys):

@@ -255,6 +255,14 @@ class Table:
         return "\n".join(lines) + "\n"
 
 
+def check_option(field: Field, value, option: str):
+    """Validates a value given under another name (a command-line option such as --dt, a Python argument) against
+    its declaration; raises InputError "option: expected ..., got ..."; None passes (the option was not given)."""
+    if value is None:
+        return None
+    return field.read(Context(""), Where(option), value)
+
+
 def check_fields(owner: str, fields, obj):
     """Validates the attributes of a dataclass `obj` named by `fields` (API edge, e.g. SolverOptions): a bad one
     raises InputError "owner.field: expected ..., got value"."""

@@ -33,6 +33,11 @@ SOLVER_FIELDS = (
 """SolverOptions' fields, declared once: scene files ([solver]) and sweep configs read the same declarations."""
 
 
+def solver_field(name: str) -> Field:
+    """The declaration of one SolverOptions field ("dt", "rho_inf", ...)."""
+    return next(f for f in SOLVER_FIELDS if f.name == name)
+
+
 @dataclass
 class SolverOptions:
     """Options of the generalized-alpha solver; fields, units and bounds in SOLVER_FIELDS."""

@@ -28,10 +28,12 @@ import warp as wp
 
 from flexwarp.errors import InputError
 from flexwarp.io.atomic import savez, write_text
+from flexwarp.io.schema import check_option
 from flexwarp.labels import LINK_KINDS, format_label, parse_label
 from flexwarp.provenance import device_name, git_commit
 from flexwarp.scenes import TwoLinkSpec, tip_positions, two_link
 from flexwarp.solver import GeneralizedAlpha, SolverOptions
+from flexwarp.solver.options import solver_field
 
 QUANTITIES = {"tip": "m", "tip_z": "m", "elbow": "rad"}
 INERTIAS = ("lumped", "consistent")
@@ -74,10 +76,8 @@ class Candidate:
             raise InputError(f"candidate.model must be one of {LINK_KINDS}, got {self.model!r}")
         if not (isinstance(self.elements, (int, np.integer)) and self.elements >= 1):
             raise InputError(f"candidate.elements must be an integer >= 1, got {self.elements!r}")
-        if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
-            raise InputError(f"candidate.dt must be a positive number, got {self.dt!r}")
-        if not (isinstance(self.rho_inf, (int, float)) and 0.0 <= self.rho_inf <= 1.0):
-            raise InputError(f"candidate.rho_inf must lie in [0, 1], got {self.rho_inf!r}")
+        check_option(solver_field("dt"), self.dt, "candidate.dt")
+        check_option(solver_field("rho_inf"), self.rho_inf, "candidate.rho_inf")
         if self.inertia not in INERTIAS:
             raise InputError(f"candidate.inertia must be one of {INERTIAS}, got {self.inertia!r}")
         if self.model == "RR":  # no beams: element count and beam inertia do not apply

@@ -12,11 +12,14 @@ import warp as wp
 
 from flexwarp.errors import InputError
 from flexwarp.io.atomic import check_writable, remove_stale_temps, savez, write_text
+from flexwarp.io.common_fields import BATCH, T_END
+from flexwarp.io.schema import check_option
 from flexwarp.kernels.codes import status_text
 from flexwarp.labels import ModelLabel, parse_label
 from flexwarp.provenance import device_name, git_commit
 from flexwarp.scenes import TwoLinkSpec, tip_positions, two_link
 from flexwarp.solver import GeneralizedAlpha, SolverOptions
+from flexwarp.solver.options import solver_field
 
 # rho_inf = 0.5: every model of the grid converges at h = 1e-1 (see bench/RESULTS.md); 0.9 fails for FF there
 DEFAULT_RHO_INF = 0.5
@@ -118,12 +121,10 @@ def _progress_bar(progress, n_steps, label):
 
 
 def _check_run_input(dt, t_end, batch):
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise InputError(f"--dt must be a positive number, got {dt!r}")
-    if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > 0):
-        raise InputError(f"--t-end must be a positive number, got {t_end!r}")
-    if not (isinstance(batch, int) and batch >= 1):
-        raise InputError(f"--batch must be >= 1, got {batch!r}")
+    """The run's inputs against their declarations (flexwarp.solver.SOLVER_FIELDS, flexwarp.io.common_fields)."""
+    check_option(solver_field("dt"), dt, "--dt")
+    check_option(T_END, t_end, "--t-end")
+    check_option(BATCH, batch, "--batch")
 
 
 def run(model="FF", elements=None, dt=1e-2, t_end=DEFAULT_T_END, drive="rest-to-rest", rho_inf=DEFAULT_RHO_INF,

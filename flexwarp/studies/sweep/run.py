@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from flexwarp.errors import InputError
+from flexwarp.io.schema import check_option
 from flexwarp.studies.sweep.backends import default_devices, device_list, import_ray, run_local, run_ray
 from flexwarp.studies.sweep.chunk import Job
 from flexwarp.studies.sweep.config import SweepConfig
@@ -64,16 +65,6 @@ class _Plan:
     devices: list | str | None
 
 
-def _check_option(f, value, option: str):
-    """An option that overrides a config field obeys the field's declaration."""
-    if value is None:
-        return
-    try:
-        f.check(value, option)
-    except InputError:
-        raise InputError(f"{option}: expected {f.expected(value)}, got {value!r}") from None
-
-
 def _plan(config, backend, chunk, retries, devices) -> _Plan:
     if isinstance(config, (str, Path)):
         config = SweepConfig.load(config)
@@ -82,8 +73,8 @@ def _plan(config, backend, chunk, retries, devices) -> _Plan:
     if backend not in BACKENDS:
         raise InputError(f"--backend must be one of {list(BACKENDS)}, got {backend!r}")
     chunk_arg = chunk
-    _check_option(TOP["chunk"], chunk, "--chunk")
-    _check_option(TOP["retries"], retries, "--retries")
+    check_option(TOP["chunk"], chunk, "--chunk")
+    check_option(TOP["retries"], retries, "--retries")
     chunk = chunk or config.chunk or DEFAULT_CHUNK
     if retries is None:
         retries = config.retries if config.retries is not None else DEFAULT_RETRIES
