@@ -159,7 +159,7 @@ def import_ray():
     try:
         import ray
     except ImportError:
-        raise InputError("backend 'ray' needs the ray package, which is not installed: pip install ray "
+        raise InputError("backend 'ray' needs the ray package, which is not installed: pip install 'flexwarp[ray]' "
                          "(or use --backend local)") from None
     return ray
 
