@@ -196,3 +196,13 @@ def test_invalid_samples_are_rejected_before_anything_runs(tmp_path):
     assert n_nu > 0 and n_pay > 0
     assert f"{n_pay} sample(s) with payload < 0" in str(e.value)
     assert f"{n_nu} sample(s) with nu outside (-1, 0.5)" in str(e.value)
+
+
+@pytest.mark.parametrize("spec", [
+    dict(dist="uniform", low=1.0, high=2.0), dict(dist="uniform", low=0.0, high=1.0, num=3),
+    dict(dist="normal", mean=1.0, std=0.1, low=0.5), dict(dist="lognormal", median=0.5, sigma=0.3, high=3.0),
+    dict(dist="choice", values=[0.0, 0.05], weights=[3, 1]),
+])
+def test_distribution_spec_reads_back_to_the_same_distribution(spec):
+    d = Distribution.parse("x", spec)
+    assert Distribution.parse("x", d.spec()) == d

@@ -74,6 +74,10 @@ class Distribution:
         reader = {"uniform": _uniform, "normal": _normal, "lognormal": _lognormal, "choice": _choice}[kind]
         return Distribution(kind, tuple(sorted(reader(ctx, where, v).items())))
 
+    def spec(self) -> dict:
+        """The config table that reads back to this distribution."""
+        return config_spec(self.kind, self.args)
+
     @staticmethod
     def parse(name: str, spec) -> "Distribution":
         """Distribution of parameter `name` from a Python dict (API edge)."""
@@ -113,6 +117,22 @@ class Distribution:
         if self.kind == "choice":
             return np.array(a["values"])
         return np.linspace(a["low"], a["high"], a["num"])
+
+
+_SPEC_NAMES = {"normal": {"loc": "mean", "scale": "std"}, "lognormal": {"loc": "mu", "scale": "sigma"}}
+"""Config key of each stored argument that is stored under another name (see the readers below)."""
+
+
+def config_spec(kind: str, args) -> dict:
+    """The config table { dist = ..., ... } of a Distribution's canonical form (kind, [(key, value), ...]): the
+    inverse of Distribution.read (a lognormal stores the logs of its truncation bounds)."""
+    names = _SPEC_NAMES.get(kind, {})
+    spec = {"dist": kind}
+    for key, value in args:
+        if isinstance(value, tuple):  # stored hashable; a config gives lists
+            value = list(value)
+        spec[names.get(key, key)] = math.exp(value) if kind == "lognormal" and key in ("low", "high") else value
+    return spec
 
 
 def _uniform(ctx, where, v) -> dict:

@@ -20,6 +20,7 @@ from flexwarp.io import atomic
 from flexwarp.provenance import git_commit
 from flexwarp.studies.sweep.chunk import Job
 from flexwarp.studies.sweep.config import SweepConfig
+from flexwarp.studies.sweep.distributions import config_spec
 from flexwarp.studies.sweep.fields import BASE
 from flexwarp.studies.sweep.metrics import METRICS, Column
 from flexwarp.studies.sweep.specs import sample_row
@@ -233,20 +234,6 @@ def write_failures(out: Path, failed: dict, retried: dict):
 
 # ---- reading a folder back ----
 
-_SPEC_NAMES = {"normal": {"loc": "mean", "scale": "std"}, "lognormal": {"loc": "mu", "scale": "sigma"}}
-"""Config key of each stored Distribution argument that is stored under another name (distributions.py)."""
-
-
-def _distribution_spec(kind: str, args) -> dict:
-    """The config table { dist = ..., ... } of a Distribution's canonical form [kind, [[key, value], ...]] (the
-    inverse of Distribution.read; a lognormal stores the logs of its truncation bounds)."""
-    names = _SPEC_NAMES.get(kind, {})
-    spec = {"dist": kind}
-    for key, value in args:
-        spec[names.get(key, key)] = math.exp(value) if kind == "lognormal" and key in ("low", "high") else value
-    return spec
-
-
 def read_manifest(out: Path) -> dict:
     """manifest.json of a sweep folder; one-line InputError naming the file if it is missing, damaged or of
     another format."""
@@ -271,7 +258,7 @@ def manifest_config(out: Path, man: dict) -> SweepConfig:
     path = Path(out) / "manifest.json"
     data = dict(man["config"])
     try:
-        data["params"] = {k: _distribution_spec(kind, args) for k, (kind, args) in data.get("params", {}).items()}
+        data["params"] = {k: config_spec(kind, args) for k, (kind, args) in data.get("params", {}).items()}
     except (AttributeError, TypeError, ValueError, OverflowError):
         raise InputError(f"{str(path)!r} is damaged: 'config.params' is not the canonical form of a sweep's "
                          "parameters") from None
