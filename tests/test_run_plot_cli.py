@@ -197,3 +197,19 @@ def test_plot_refuses_other_files(tmp_path, capsys):
         assert cli.main(["plot", str(target)]) == 2
         err = capsys.readouterr().err
         assert expect in err and err.count("\n") == 1
+
+
+def test_plot_redraws_a_study_folder(tmp_path, capsys, device):
+    """The study folder is an output too: its Fig. 3-style figure is redrawn from the run files it holds."""
+    study = tmp_path / "study"
+    assert cli.main(["two-link", "--study", "--steps", "0.1", "--out-dir", str(study), "--quiet",
+                     "--device", device]) == 0
+    capsys.readouterr()
+    fig = tmp_path / "fig.png"
+    assert cli.main(["plot", str(study), "--out", str(fig)]) == 0
+    assert fig.stat().st_size > 1000 and "(FF, FR, RF, RR)" in capsys.readouterr().out  # the paper's four models
+    for name in study.glob("two_link_*.npz"):
+        name.unlink()
+    assert cli.main(["plot", str(study)]) == 2  # the table alone holds no runs to draw
+    err = capsys.readouterr().err
+    assert "holds no two_link_<model>_h<h>.npz files" in err and err.count("\n") == 1

@@ -1,35 +1,41 @@
-"""flexwarp plot: figures of any output of the project: the .npz files (flexwarp.plots.run_plots) and sweep
-folders (their report rebuilt, flexwarp.studies.sweep.report.report_from_folder)."""
+"""flexwarp plot: figures of any output of the project: the .npz files (flexwarp.plots.run_plots), two-link study
+folders (their tip figure redrawn, flexwarp.studies.two_link.redraw_study_figure) and sweep folders (their report
+rebuilt, flexwarp.studies.sweep.report.report_from_folder)."""
 from __future__ import annotations
 
 from pathlib import Path
 
 from flexwarp.cli import EXIT_OK
-from flexwarp.cli.run import nonneg_int, positive_int
+from flexwarp.cli.arg_types import nonneg_int, positive_int
 from flexwarp.errors import InputError
 
 NAME = "plot"
-HELP = "plot a run file, a checkpoint, a two-link .npz or a sweep folder"
+HELP = "plot a run file, a checkpoint, a two-link .npz, a two-link study folder or a sweep folder"
 DESCRIPTION = """Trajectory plot (PNG), animation (GIF) and USD export of an output of the project: a run file of
 `flexwarp run --out`, a checkpoint of `flexwarp run --checkpoint`, or a `flexwarp two-link --out` file. For the
-output folder of `flexwarp sweep` (finished or interrupted), the sweep's report (histograms, scatter plots,
-Spearman influence, summary) is rebuilt from the folder's manifest.json and results.csv (else its finished chunks).
+--out-dir folder of `flexwarp two-link --study`, its tip figure (cf. the paper's Fig. 3) is redrawn from its run
+files. For the output folder of `flexwarp sweep` (finished or interrupted), the sweep's report (histograms,
+scatter plots, Spearman influence, summary) is rebuilt from the folder's manifest.json and results.csv (else its
+finished chunks).
 
   flexwarp plot run.npz --out tip.png --animate four_bar.gif
   flexwarp plot ck.npz                    # writes ck.png: the recording so far
   flexwarp plot ff10.npz --out ff10.png   # a two-link run: its tip
+  flexwarp plot results                   # a study folder: rewrites results/two_link_tip.png
   flexwarp plot sweep_out                 # rewrites sweep_out/report/
 
-Exit codes: 0 ok, 2 bad input (a folder that is not a sweep's included)."""
+Exit codes: 0 ok, 2 bad input (a folder that is neither a study's nor a sweep's included)."""
 
 
 def add_arguments(p):
     p.add_argument("output", help="a .npz written by `flexwarp run --out`, `flexwarp run --checkpoint` or "
-                                  "`flexwarp two-link --out`, or the --out folder of `flexwarp sweep`")
+                                  "`flexwarp two-link --out`, the --out-dir folder of `flexwarp two-link --study`, or "
+                                  "the --out folder of `flexwarp sweep`")
     p.add_argument("--out", metavar="PATH",
                    help="PNG of the recorded frames' x, y, z against t and their paths (default: the input file name "
-                        "with .png); for a sweep folder, the folder of the report's files (default: FOLDER/report; "
-                        "not FOLDER itself, its chunks/ or a file name)")
+                        "with .png); for a study folder, the figure (default: FOLDER/two_link_tip.png); for a sweep "
+                        "folder, the folder of the report's files (default: FOLDER/report; not FOLDER itself, its "
+                        "chunks/ or a file name)")
     p.add_argument("--animate", metavar="FILE.gif",
                    help="GIF of the mechanism, instance 0 (run files and checkpoints; default: none)")
     p.add_argument("--instance", type=nonneg_int, default=0, metavar="I", help="instance drawn bold in the PNG")
@@ -89,11 +95,30 @@ def _plot_sweep(args) -> int:
     return EXIT_OK
 
 
+def _is_study_folder(folder) -> bool:
+    from flexwarp.studies.two_link import TABLE_NAME, study_files
+
+    return (Path(folder) / TABLE_NAME).exists() or bool(study_files(folder))
+
+
+def _plot_study(args) -> int:
+    from flexwarp.studies.two_link import redraw_study_figure
+
+    for option in ("--usd", "--animate"):
+        if getattr(args, option[2:]):
+            raise InputError(f"{option}: {args.output!r} is a two-link study folder, whose runs hold no node poses")
+    path, labels = redraw_study_figure(args.output, args.out)
+    print(f"wrote {path} ({', '.join(labels)})")
+    return EXIT_OK
+
+
 def run(args) -> int:
     from flexwarp.io.run_files import read_output
     from flexwarp.plots.run_plots import animate_run, plot_run
 
     if Path(args.output).is_dir():
+        if not (Path(args.output) / "manifest.json").exists() and _is_study_folder(args.output):
+            return _plot_study(args)
         return _plot_sweep(args)
     data = read_output(args.output)
     for option, key in (("--usd", "draw_node_names"), ("--animate", "draw_elem_node")):

@@ -1,13 +1,13 @@
 """flexwarp run: simulate a TOML scene file and record its frames (flexwarp.studies.scene_run)."""
 from __future__ import annotations
 
-import argparse
 import math
 import shlex
 import time
 from pathlib import Path
 
 from flexwarp.cli import EXIT_FAILED, EXIT_OK
+from flexwarp.cli.arg_types import nonneg_float, nonneg_int, positive_float, positive_int
 from flexwarp.errors import InputError
 from flexwarp.io.devices import check_device
 
@@ -21,33 +21,6 @@ DESCRIPTION = """Simulate --batch copies of a TOML scene file (docs/scene_format
   flexwarp run arm.toml --resume ck.npz --out run.npz       # t_end, dt, batch, device from the checkpoint
 
 Exit codes: 0 ok, 2 bad input, 3 an instance failed (the others ran on), 130 interrupted."""
-
-
-def _number(text, what, ok, kind=float):
-    try:
-        v = kind(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, got {text!r}") \
-            from None
-    if not (math.isfinite(v) and ok(v)):
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
-    return v
-
-
-def positive_float(text):
-    return _number(text, "a positive number", lambda v: v > 0)
-
-
-def nonneg_float(text):
-    return _number(text, "a number >= 0", lambda v: v >= 0)
-
-
-def positive_int(text):
-    return _number(text, "an integer >= 1", lambda v: v >= 1, int)
-
-
-def nonneg_int(text):
-    return _number(text, "an integer >= 0", lambda v: v >= 0, int)
 
 
 def add_arguments(p):

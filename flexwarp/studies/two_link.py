@@ -223,6 +223,39 @@ def study(steps=STUDY_STEPS, models=STUDY_MODELS, out_dir="results", device="cpu
     return rows, table
 
 
+def study_files(out_dir) -> dict:
+    """{(h, label): path} of the study runs in a folder (two_link_<model>_h<h>.npz)."""
+    found = {}
+    for path in Path(out_dir).glob("two_link_*_h*.npz"):
+        label, _, h = path.stem[len("two_link_"):].rpartition("_h")
+        try:
+            found[(float(h), str(parse_label(label)))] = path
+        except (ValueError, InputError):
+            continue  # another file whose name only looks like a study run's
+    return found
+
+
+def redraw_study_figure(out_dir, path=None) -> tuple:
+    """Redraws the Fig. 3-style tip figure of a study folder from its run files: RR, RF, FR, FF at h = 1e-2 where
+    present, else those (or, lacking them, every run) of the finest step there is. Returns (path, labels drawn)."""
+    from flexwarp.plots.two_link_plots import plot_tips, tip_plot_title
+
+    found = study_files(out_dir)
+    if not found:
+        raise InputError(f"{str(out_dir)!r} holds no two_link_<model>_h<h>.npz files of `flexwarp two-link --study`")
+    at_figure_step = {lab: p for (h, lab), p in found.items() if abs(h - FIGURE_STEP) < 1e-15 and lab in FIGURE_MODELS}
+    if not at_figure_step:
+        finest = min(h for h, _ in found)
+        at_figure_step = {lab: p for (h, lab), p in found.items() if h == finest}
+        if any(lab in FIGURE_MODELS for lab in at_figure_step):
+            at_figure_step = {lab: p for lab, p in at_figure_step.items() if lab in FIGURE_MODELS}
+    runs = {lab: TwoLinkResult.load(p) for lab, p in sorted(at_figure_step.items())}
+    path = Path(path) if path is not None else Path(out_dir) / FIGURE_NAME
+    check_writable(path, "--out")
+    plot_tips(runs, path, tip_plot_title(runs) + "; cf. the seed paper's Fig. 3")
+    return path, list(runs)
+
+
 HEADER = ("| h [s] | model | flexwarp [s] | compile+first step [s] | paper Table II [s] | paper/flexwarp "
           "| Newton it/step | min tip z [m] | status |")
 DRIVE_TEXT = {"rest-to-rest": "q1 = t - sin t", "constant": "q1 = t"}
