@@ -143,7 +143,8 @@ def _exudyn_build(exu, cfg):
     s = exu.SimulationSettings()
     ti = s.timeIntegration
     n_steps = int(round(t_end / h))
-    ti.endTime = n_steps * h  # exactly h per step, the grid of twolink.run (t_end = 2 pi ends at 6.283 s for h = 1e-3)
+    # exactly h per step, the grid of flexwarp.studies.two_link.run (t_end = 2 pi ends at 6.283 s for h = 1e-3)
+    ti.endTime = n_steps * h
     ti.numberOfSteps = n_steps
     ti.adaptiveStep = False  # fixed step h, like flexwarp; a Newton failure ends the run
     ti.generalizedAlpha.spectralRadius = cfg["rho_inf"]
