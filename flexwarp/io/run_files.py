@@ -84,15 +84,6 @@ def read_checkpoint(path) -> dict:
     return _checkpoint_fields(data)
 
 
-def read_run(path) -> dict:
-    """The arrays of a run file (`flexwarp run --out`)."""
-    data = read_npz(path, f"run file {str(path)!r}", f"run file {str(path)!r} is not a readable .npz")
-    for k in RUN_KEYS:
-        if k not in data:
-            raise InputError(f"run file {str(path)!r} has no {k!r}: expected the output of `flexwarp run --out`")
-    return data
-
-
 def _run_of_checkpoint(data: dict) -> dict:
     """A checkpoint's recording in the layout of a run file (frame names and drawing if it stores them)."""
     ck = _checkpoint_fields(data)

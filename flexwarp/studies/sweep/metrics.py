@@ -39,7 +39,6 @@ METRICS = (
 """The metrics of every sample, in column order."""
 
 METRIC_NAMES = tuple(m.name for m in METRICS)
-METRIC_BY_NAME = {m.name: m for m in METRICS}
 
 
 def settling_time(t: np.ndarray, e: np.ndarray, threshold: float) -> float:
