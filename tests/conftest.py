@@ -4,8 +4,9 @@ import os
 
 import numpy as np
 import pytest
-import warp as wp
 
+from flexwarp.errors import InputError
+from flexwarp.io.devices import check_device
 from flexwarp.runtime import init_warp
 
 init_warp()
@@ -16,11 +17,9 @@ TEST_DEVICE = os.environ.get("FLEXWARP_TEST_DEVICE", "cpu")
 @pytest.fixture(scope="session")
 def device():
     try:
-        wp.get_device(TEST_DEVICE)
-    except (ValueError, RuntimeError):
-        pytest.exit(f"FLEXWARP_TEST_DEVICE={TEST_DEVICE!r} is not available here "
-                    f"(devices: {', '.join(d.alias for d in wp.get_devices())})", returncode=4)
-    return TEST_DEVICE
+        return check_device(TEST_DEVICE, "FLEXWARP_TEST_DEVICE")
+    except InputError as e:
+        pytest.exit(str(e), returncode=4)
 
 
 @pytest.fixture
