@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from flexwarp import se3np
+from flexwarp import actuation, se3np
 from flexwarp.drive_law import drive_law
 from flexwarp.errors import InputError
 from flexwarp.kernels.codes import DRIVE_LABELS, INERTIA_LABELS, JOINT_LABELS, DriveKind, JointType
@@ -141,6 +141,7 @@ class Beam:
     nodes: list
     elements: list
     name: str
+    section: Section | None = None  # its section (tendon eyelets are checked against it)
 
     @property
     def first(self):
@@ -209,6 +210,8 @@ class SceneBuilder:
         self.node_names: list[str] = []
         self.elements: list[ElementRecord] = []
         self.joints: list[JointRecord] = []
+        self.tendons: list = []  # actuation.TendonRecord
+        self.rest_strains: list = []  # actuation.RestStrainRecord
 
     # ---- nodes and bodies ----
     def add_node(self, pose=None, name=None) -> int:
@@ -313,7 +316,20 @@ class SceneBuilder:
                     self.node_mass[n] += 0.5 * length * mcs
             self.elements.append(ElementRecord(nodes=(a, b), length=length, d0=d0, stiffness=kcs, mass=mcs))
             elems.append(len(self.elements) - 1)
-        return Beam(nodes, elems, name or f"beam{len(self.elements)}")
+        return Beam(nodes, elems, name or f"beam{len(self.elements)}", section)
+
+    # ---- actuation (issue 13; flexwarp.actuation, formulation Sec. 11) ----
+    def add_tendon(self, beam, offset=None, offsets=None, end=None, tension=0.0, name=None):
+        """Tendon along `beam` through eyelets at `offset` (y, z) [m] in each node's section frame (or `offsets`,
+        one per node of its run), from the beam's first node to `end` (default the last); see
+        flexwarp.actuation.add_tendon. Returns a TendonHandle (column of State.tendon_tension)."""
+        return actuation.add_tendon(self, beam, offset, offsets, end, tension, name)
+
+    def add_rest_strain(self, beam, components=("kappa_y", "kappa_z"), elements=None, per_element=False,
+                        initial=None, name=None):
+        """Rest-strain (curvature) inputs of a beam's elements; see flexwarp.actuation.add_rest_strain. Returns a
+        RestStrainHandle (columns of State.strain_input)."""
+        return actuation.add_rest_strain(self, beam, components, elements, per_element, initial, name)
 
     # ---- joints ----
     def add_joint(self, kind, parent, child, position=None, axis=(0, 0, 1), frame=None, pitch=0.0, drive=None,
@@ -439,6 +455,7 @@ class SceneBuilder:
             joint_parent=[j.parent for j in self.joints], joint_child=[j.child for j in self.joints],
             joint_ncoord=[j.ncoord for j in self.joints], joint_coord_adr=coord_adr,
             joint_drive=[int(j.drive) for j in self.joints], inertia=self.inertia, gravity=tuple(self.gravity),
+            actuation=actuation.topology(self),
         )
 
     def initial_state_arrays(self) -> dict:
@@ -511,6 +528,9 @@ def finalize_batch(builders, device: str = "cpu", batch: int | None = None):
     state.q.assign(wp.array(st["q"], dtype=wp.float64, device=device))
     state.v.assign(wp.array(st["v"], dtype=wp.float64, device=device))
     state.drive_target.assign(wp.array(st["drive_target"], dtype=wp.vec3d, device=device))
+    actuation.attach_model(model, builders, device)  # tendons and rest strain (issue 13)
+    tension, strain = actuation.initial_inputs(builders, nb)
+    state.tendon_tension, state.strain_input = (wp.array(x, dtype=wp.float64, device=device) for x in (tension, strain))
     return model, state
 
 
@@ -528,4 +548,5 @@ def make_state(model: Model, device: str | None = None) -> State:
         joint_force=z(b, max(model.n_jcoord, 1)),
         drive_target=wp.zeros((b, max(3 * model.n_joint, 1)), dtype=wp.vec3d, device=dev),
         load_factor=wp.array(np.ones(b), dtype=wp.float64, device=dev),
+        tendon_tension=z(b, max(model.n_tendon, 1)), strain_input=z(b, max(model.n_strain_input, 1)),
     )

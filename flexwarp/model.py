@@ -43,6 +43,16 @@ class Model:
       joint_axes: A (6 x 3, k columns used), (*, nj).
       joint_damping: viscous damping on each passive coordinate [N m s/rad or N s/m], (*, nj) vec3.
       drive_params: (q0, amplitude, duration or rate, phase) per joint coordinate, (*, 3 nj) vec4.
+      -- actuation (issue 13, flexwarp.actuation; formulation Sec. 11) --
+      n_tendon: tendons nt; n_strain_input: rest-strain inputs ns; n_tendon_elem: elements carrying a tendon nte.
+      tendon_elem: those elements, (max(nte, 1),) int.
+      tendon_seg_start: first segment of each, (nte + 1,) int; a segment is one tendon along one element.
+      tendon_seg_tendon: tendon of each segment, (max(nseg, 1),) int.
+      tendon_seg_offset: eyelet offsets [r_A; r_B] of each segment in the section frames of the element's nodes
+        (r = (0, y, z)) [m], (*, max(nseg, 1)) vec6.
+      rest_start: first rest-strain map of each element, (ne + 1,) int ((1,) without rest-strain inputs).
+      rest_input, rest_comp: input column (of State.strain_input) and strain component (0..5, flexwarp.actuation.
+        STRAIN_COMPONENTS) of each map, (max(nmap, 1),) int.
     """
 
     batch: int
@@ -72,6 +82,17 @@ class Model:
     joint_damping: wp.array
     drive_params: wp.array
     names: dict = field(default_factory=dict)
+    # ---- actuation (issue 13): filled by flexwarp.actuation.attach_model ----
+    n_tendon: int = 0
+    n_strain_input: int = 0
+    n_tendon_elem: int = 0
+    tendon_elem: wp.array | None = None
+    tendon_seg_start: wp.array | None = None
+    tendon_seg_tendon: wp.array | None = None
+    tendon_seg_offset: wp.array | None = None
+    rest_start: wp.array | None = None
+    rest_input: wp.array | None = None
+    rest_comp: wp.array | None = None
 
     @property
     def nq(self) -> int:
@@ -107,7 +128,12 @@ class State:
       newton_iters: Newton iterations of the last step, (B,) int.
       joint_force: applied generalized force on each passive coordinate [N m or N], (B, max(njc, 1)).
       drive_target: (q, qdot, qddot) of coordinates driven by kind "target", (B, max(3 nj, 1)) vec3.
-      load_factor: multiplier of Model.node_load, (B,).
+      load_factor: multiplier of Model.node_load, (B,); it also multiplies the tendon tensions and rest-strain
+        inputs (so that solve_static's load stepping ramps them).
+      tendon_tension: tension of each tendon [N] (>= 0; flexwarp.actuation.set_tendon_tension checks it, the kernel
+        reads a negative one as 0), (B, max(nt, 1)).
+      strain_input: rest-strain inputs added to the reference strain of their elements [-, 1/m] (Sec. 11.3),
+        (B, max(ns, 1)).
     """
 
     pose: wp.array
@@ -124,6 +150,8 @@ class State:
     joint_force: wp.array
     drive_target: wp.array
     load_factor: wp.array
+    tendon_tension: wp.array
+    strain_input: wp.array
 
     def copy(self) -> "State":
         return State(**{f.name: wp.clone(getattr(self, f.name)) for f in fields(self)})

@@ -2,7 +2,8 @@
 
 The element writes into its two slots ([2e] = node A, [2e + 1] = node B): residual `eres`, diagonal blocks `ediag`
 (gathered per node by kernels.nodes) and the off-diagonal blocks `offd` ([2e] = rows A cols B, [2e + 1] = rows B
-cols A). Storage and coefficients: see flexwarp.kernels (package docstring).
+cols A). Storage and coefficients: see flexwarp.kernels (package docstring). Rest-strain actuation (Sec. 11.3)
+adds input strains to the reference of the elements it names (`has_rest` = 0: none, nothing is read).
 """
 import warp as wp
 
@@ -19,10 +20,16 @@ def beam_elements(
     elem_length: wp.array2d(dtype=wp.float64),
     elem_d0: wp.array2d(dtype=vec6d),
     elem_stiffness: wp.array2d(dtype=mat66d),
+    rest_start: wp.array(dtype=int),
+    rest_input: wp.array(dtype=int),
+    rest_comp: wp.array(dtype=int),
+    has_rest: int,
     # Data in:
     active_in: wp.array(dtype=int),
     pose_in: wp.array2d(dtype=wp.mat44d),
     tan_in: wp.array2d(dtype=mat66d),
+    strain_in: wp.array2d(dtype=wp.float64),
+    load_factor_in: wp.array(dtype=wp.float64),
     res_scale: wp.float64,
     k_scale: wp.float64,
     # Data out:
@@ -38,6 +45,10 @@ def beam_elements(
     length = elem_length[b % elem_length.shape[0], e]
     d0 = elem_d0[b % elem_d0.shape[0], e]
     kcs = elem_stiffness[b % elem_stiffness.shape[0], e]
+    if has_rest != 0:  # rest strain: eps_ref = eps0 + u (11.3); the tangent keeps its form
+        for s in range(rest_start[e], rest_start[e + 1]):
+            comp = rest_comp[s]
+            d0[comp] = d0[comp] + length * strain_in[b, rest_input[s]] * load_factor_in[b]
     ha = pose_in[b, na]
     hb = pose_in[b, nb]
     # Sec. 2.3, evaluated block by block and written at once to keep few 6x6 temporaries live (registers on a GPU)

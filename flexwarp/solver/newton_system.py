@@ -6,7 +6,7 @@ import numpy as np
 import warp as wp
 
 from flexwarp.errors import InputError
-from flexwarp.kernels import beam_element, beam_inertia_element, joints, linear_solvers, nodes
+from flexwarp.kernels import beam_element, beam_inertia_element, joints, linear_solvers, nodes, tendon_load
 from flexwarp.kernels.lie import mat66d, vec6d
 from flexwarp.model import Model, State
 from flexwarp.solver.elimination import elimination_plan
@@ -26,9 +26,16 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
     g = wp.vec3d(*model.gravity)
     if model.n_elem:
         wp.launch(beam_element.beam_elements, dim=(model.n_elem, b),
-                  inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, ws.active, pose, tan,
-                          f(res_scale), f(k_scale)],
+                  inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, model.rest_start,
+                          model.rest_input, model.rest_comp, int(model.n_strain_input > 0), ws.active, pose, tan,
+                          state.strain_input, state.load_factor, f(res_scale), f(k_scale)],
                   outputs=[ws.eres, ws.ediag, ws.offd], device=dev)
+        if model.n_tendon_elem:  # tendons (issue 13, formulation Sec. 11)
+            wp.launch(tendon_load.tendon_elements, dim=(model.n_tendon_elem, b),
+                      inputs=[model.elem_node, model.tendon_elem, model.tendon_seg_start, model.tendon_seg_tendon,
+                              model.tendon_seg_offset, ws.active, pose, tan, state.tendon_tension, state.load_factor,
+                              f(res_scale), f(k_scale)],
+                      outputs=[ws.eres, ws.ediag, ws.offd], device=dev)
         if model.inertia == "consistent":
             wp.launch(beam_inertia_element.beam_inertia_consistent, dim=(model.n_elem, b),
                       inputs=[model.elem_node, model.elem_length, model.elem_mass, g, ws.active, pose, tan, v, vdot,
