@@ -85,7 +85,7 @@ def test_straight_tendon_bends_a_clamped_beam_into_the_exact_arc(n_elem, turn, d
     tension = turn * np.pi / length * k[5, 5] / r
     b.add_tendon(beam, offset=(r, 0.0), tension=tension)
     model, state = b.finalize(device=device)
-    solve_static(model, state, max_iter=200)
+    solve_static(model, state, load_steps=16, max_iter=100)
     eps = np.array([-tension / k[0, 0], 0, 0, 0, 0, tension * r / k[5, 5]])
     for i in range(n_elem + 1):
         h = se3np.exp(eps * length * i / n_elem + np.array([length * i / n_elem, 0, 0, 0, 0, 0]))
