@@ -12,6 +12,7 @@ from flexwarp.builder import SceneBuilder
 from flexwarp.errors import InputError
 from flexwarp.sections import Material, Section
 from flexwarp.solver import GeneralizedAlpha, SolverOptions, solve_static
+from flexwarp.verify.tendon_rod import HelicalRoute, solve_tendon_rod
 
 SILICONE = Material(E=1.0e6, nu=0.45, rho=1100.0)
 ROD = Section.circle(0.02)
@@ -92,6 +93,42 @@ def test_straight_tendon_bends_a_clamped_beam_into_the_exact_arc(n_elem, turn, d
         np.testing.assert_allclose(state.pose.numpy()[0, i], h, atol=1e-10)
     rot = state.rotations[0, -1]
     assert abs(np.arctan2(rot[1, 0], rot[0, 0]) % (2 * np.pi) - turn * np.pi) < 1e-9  # toward the tendon's side
+
+
+def test_reference_rod_model_gives_the_exact_arc_of_a_straight_tendon():
+    """The Rucker-Webster BVP (flexwarp/verify/tendon_rod.py) itself, on the closed form: a straight tendon gives
+    the arc of curvature T r / EI and axial strain -T / EA."""
+    k = ROD.stiffness(SILICONE)
+    length, r, tension = 0.3, 0.008, 2.0
+    s, p, rot = solve_tendon_rod(length, k, [(tension, HelicalRoute(r, 0.0, 0.0, length))])
+    kap, eps = tension * r / k[5, 5], -tension / k[0, 0]
+    arc = (1 + eps) / kap * np.column_stack([np.sin(kap * s), 1 - np.cos(kap * s), 0 * s])
+    np.testing.assert_allclose(p, arc, atol=1e-9)
+
+
+def test_helical_tendons_converge_to_the_cosserat_rod_model_at_order_two(device):
+    """A helical tendon (half a turn around the rod, 3 N) with a straight one (1 N) on a weightless clamped
+    silicone rod, against the independent Rucker-Webster (2011) Cosserat-rod tendon model solved with solve_bvp:
+    the tip converges at order 2 as the elements double (linear offset interpolation between eyelets)."""
+    k = ROD.stiffness(SILICONE)
+    length, rho = 0.3, 0.008
+    routes = [(3.0, HelicalRoute(rho, 0.5, 0.0, length)), (1.0, HelicalRoute(0.006, 0.0, -0.5 * np.pi, length))]
+    _, p_ref, rot_ref = solve_tendon_rod(length, k, routes)
+    errors = []
+    for n_elem in (4, 8, 16, 32):
+        b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+        beam = b.add_beam((0, 0, 0), (length, 0, 0), n_elem, ROD, SILICONE)
+        b.add_joint("rigid", None, beam.first)
+        b.add_tendon(beam, offsets=helical_offsets(b, beam, rho, 0.5), tension=3.0)
+        b.add_tendon(beam, offset=(0.0, -0.006), tension=1.0)
+        model, state = b.finalize(device=device)
+        solve_static(model, state, load_steps=2)
+        errors.append(np.linalg.norm(state.positions[0, -1] - p_ref[-1]))
+    assert np.linalg.norm(p_ref[-1] - [length, 0, 0]) > 0.05  # a large 3D deflection
+    assert abs(p_ref[-1, 2]) > 0.02 and abs(p_ref[-1, 1]) > 0.02
+    rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all((rates > 1.8) & (rates < 2.2)), (errors, rates)
+    assert errors[-1] < 2e-4
 
 
 def test_dynamic_tendon_driven_beam_converges_with_generalized_alpha(device):
