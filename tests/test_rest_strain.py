@@ -98,3 +98,64 @@ def test_bad_rest_strain_input_is_refused():
         with pytest.raises(InputError, match=text) as e:
             b.add_rest_strain(beam, **kw)
         assert "\n" not in str(e.value)
+
+
+SCENE = """
+[[body]]
+name = "hub"
+mass = 1.0
+inertia = [0.01, 0.01, 0.01]
+
+[[beam]]
+name = "arm"
+start = [0.0, 0.0, 0.0]
+end = [0.5, 0.0, 0.0]
+elements = 3
+section = { type = "circle", d = 0.02 }
+material = { E = 1.0e6, nu = 0.45, rho = 1100.0 }
+
+[[joint]]
+type = "rigid"
+parent = "ground"
+child = "arm.start"
+
+[[joint]]
+type = "rigid"
+parent = "ground"
+child = "hub"
+
+[[rest_strain]]
+beam = "arm"
+components = ["kappa_y", "kappa_z"]
+elements = [1, 2]
+per_element = true
+initial = [0.5, 1.0, 1.5, 2.0]
+"""
+
+
+def test_scene_file_rest_strain_reaches_builder_and_state(device):
+    from flexwarp.io.scene_loader import load_scene
+
+    b, _, _ = load_scene(SCENE)
+    (rec,) = b.rest_strains
+    assert rec.components == (4, 5) and rec.per_element and rec.elements == [1, 2]
+    model, state = b.finalize(device=device)
+    np.testing.assert_array_equal(state.strain_input.numpy(), [[0.5, 1.0, 1.5, 2.0]])
+    assert model.names["strain_inputs"] == ["rest_strain0.kappa_y[1]", "rest_strain0.kappa_z[1]",
+                                            "rest_strain0.kappa_y[2]", "rest_strain0.kappa_z[2]"]
+
+
+@pytest.mark.parametrize("old,new,field,text", [
+    ('"kappa_y", "kappa_z"]', '"kappa_q"]', "rest_strain[0].components", "distinct names"),
+    ("elements = [1, 2]", "elements = [1, 3]", "rest_strain[0].elements", "0..2"),
+    ("initial = [0.5, 1.0, 1.5, 2.0]", "initial = [0.5, 1.0]", "rest_strain[0].initial", "a list of 4 numbers"),
+    ('beam = "arm"\ncomponents', 'beam = "hub"\ncomponents', "rest_strain[0].beam", "the name of a [[beam]]"),
+])
+def test_bad_scene_rest_strain_gives_one_located_line(old, new, field, text):
+    from flexwarp.io.scene_loader import load_scene
+
+    assert old in SCENE
+    with pytest.raises(InputError) as e:
+        load_scene(SCENE.replace(old, new, 1))
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith("<scene>:") and f" {field}: " in msg and text in msg, msg

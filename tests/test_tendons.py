@@ -179,3 +179,74 @@ def test_helical_offsets_follow_the_helix():
     offs = helical_offsets(b, beam, 0.005, 0.5, phase=0.25)
     phi = 0.25 + np.pi * np.arange(5) / 4
     np.testing.assert_allclose(offs, 0.005 * np.column_stack([np.cos(phi), np.sin(phi)]), atol=1e-15)
+
+
+# ---- scene files ----
+SCENE = """
+[scene]
+gravity = [0.0, 0.0, 0.0]
+
+[[beam]]
+name = "arm"
+start = [0.0, 0.0, 0.0]
+end = [0.4, 0.0, 0.0]
+elements = 4
+section = { type = "circle", d = 0.02 }
+material = { E = 1.0e6, nu = 0.45, rho = 1100.0 }
+
+[[joint]]
+type = "rigid"
+parent = "ground"
+child = "arm.start"
+
+[[tendon]]
+name = "straight"
+beam = "arm"
+offset = [0.0, 0.008]
+tension = 1.5
+
+[[tendon]]
+beam = "arm"
+helix = { radius = 0.006, turns = 0.5, phase = 0.3 }
+end = "arm.node2"
+tension = 0.5
+"""
+
+
+def test_scene_file_tendons_reach_builder_and_state(device):
+    from flexwarp.io.scene_loader import load_scene
+
+    b, _, _ = load_scene(SCENE)
+    ref = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+    beam = ref.add_beam((0, 0, 0), (0.4, 0, 0), 4, ROD, SILICONE, name="arm")
+    ref.add_tendon(beam, offset=(0.0, 0.008), tension=1.5, name="straight")
+    ref.add_tendon(beam, offsets=helical_offsets(ref, beam, 0.006, 0.5, 0.3, end=beam.nodes[2]), end=beam.nodes[2],
+                   tension=0.5)
+    for mine, theirs in zip(b.tendons, ref.tendons):
+        assert (mine.name, mine.nodes, mine.elements, mine.tension) == (theirs.name, theirs.nodes, theirs.elements,
+                                                                        theirs.tension)
+        np.testing.assert_allclose(mine.offsets, theirs.offsets, atol=1e-15)
+    model, state = b.finalize(batch=2, device=device)
+    np.testing.assert_array_equal(state.tendon_tension.numpy(), [[1.5, 0.5], [1.5, 0.5]])
+    assert model.names["tendons"] == ["straight", "tendon1"]
+
+
+@pytest.mark.parametrize("old,new,field,text", [
+    ("tension = 1.5", "tension = -1.5", "tendon[0].tension", "expected a number >= 0 [N], got -1.5"),
+    ("offset = [0.0, 0.008]", "offset = [0.0, 0.012]", "tendon[0].offset", "inside the section"),
+    ('end = "arm.node2"', 'end = "arm.start"', "tendon[1].end", "cannot end where it starts"),
+    ('name = "straight"\nbeam = "arm"', 'name = "straight"\nbeam = "amr"', "tendon[0].beam", "did you mean 'arm'"),
+    ("offset = [0.0, 0.008]", "offsets = [[0.0, 0.0], [0.0, 0.03], [0, 0], [0, 0], [0, 0]]", "tendon[0].offsets[1]",
+     "inside the section"),
+    ("offset = [0.0, 0.008]", "offset = [0.0, 0.008]\nhelix = { radius = 0.001, turns = 1.0 }", "tendon[0]",
+     "exactly one of"),
+    ("turns = 0.5", "turns = 0.5, radius2 = 1", "tendon[1].helix.radius2", "did you mean 'radius'"),
+])
+def test_bad_scene_tendons_give_one_located_line(old, new, field, text):
+    from flexwarp.io.scene_loader import load_scene
+
+    assert old in SCENE
+    with pytest.raises(InputError) as e:
+        load_scene(SCENE.replace(old, new, 1))
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith("<scene>:") and f" {field}: " in msg and text in msg, msg

@@ -12,6 +12,8 @@ from it) in docs/scene_format.md; in short::
     [[joint]]    name, type, parent ("ground" or a node), child, position, axis, pitch, damping, q_init,
                  qdot_init, drive = {type = ..., ...}
     [[load]]     at, force, moment
+    [[tendon]]   name, beam, offset | offsets | helix = {radius, turns, phase}, end, tension
+    [[rest_strain]]  name, beam, components, elements, per_element, initial
     [initial]    omega, point, [[initial.velocity]] at, linear, angular
     [record]     frames = ["link2.end", ...], every
     [solver]     dt, t_end, and flexwarp.solver.SolverOptions' fields
@@ -31,7 +33,7 @@ from pathlib import Path
 
 from flexwarp.builder import SceneBuilder
 from flexwarp.errors import InputError
-from flexwarp.io import readers, scene_tables
+from flexwarp.io import actuation_tables, readers, scene_tables
 from flexwarp.io.locate import Context, Where
 from flexwarp.io.mechanism_checks import check_attached, check_constraints, check_grounded
 from flexwarp.io.scene_schema import SCENE, TOP_KEYS
@@ -112,6 +114,8 @@ def load_scene(path_or_text, base_dir=None, check=True):
     scene_tables.read_masses(sc)
     scene_tables.read_joints(sc)
     scene_tables.read_loads(sc)
+    actuation_tables.read_tendons(sc)  # [[tendon]], [[rest_strain]] (issue 13)
+    actuation_tables.read_rest_strains(sc)
     scene_tables.read_initial(sc)
     record = scene_tables.read_record(sc)
     solver = scene_tables.read_solver(sc)

@@ -218,6 +218,43 @@ DOC_TABLES = {
 }
 """Marker key in docs/scene_format.md -> the table generated there."""
 
+# ---- actuation (issue 13): [[tendon]] and [[rest_strain]], read by flexwarp.io.actuation_tables ----
+TENDON = Table("tendon", (
+    Field("name", "name", "", OPTIONAL, doc="unique among tendons (default: `tendon<i>`, i its index)"),
+    Field("beam", "name", "", REQUIRED, doc="the `[[beam]]` the tendon runs along, from its start node"),
+    Field("offset", "2 numbers", "m", OPTIONAL, doc="eyelet (y, z) in every node's section frame: a straight route"),
+    Field("offsets", "list of 2 numbers", "m", OPTIONAL, doc="one eyelet (y, z) per node of the run (start to `end`)"),
+    Field("helix", "table", "", OPTIONAL, doc="a helical route `{ radius, turns, phase }` (see below)"),
+    Field("end", "node reference", "", OPTIONAL, doc="termination: a node of the same beam after its start "
+                                                     "(default: the beam's end)"),
+    Field("tension", "float", "N", 0.0, low=0.0, doc="initial tension (State.tendon_tension; a tendon cannot push)"),
+), doc="A frictionless tendon through eyelets fixed in the sections of a beam's nodes, from the beam's start (where "
+       "its actuator sits) to `end`; exactly one of `offset`, `offsets` and `helix`. Every eyelet must lie inside "
+       "the section (circle, tube, rectangle). Formulation Sec. 11.", array=True)
+
+TENDON_HELIX = Table("tendon.helix", (
+    Field("radius", "float", "m", REQUIRED, low=0.0, doc="distance of the eyelets from the beam axis"),
+    Field("turns", "float", "-", REQUIRED, doc="turns about the axis from start to `end` (sign: sense)"),
+    Field("phase", "float", "rad", 0.0, doc="angle from local y toward local z at the start"),
+), doc="Eyelets at radius (cos phi, sin phi), phi = phase + 2 pi turns s / S (s: arc length from the start).")
+
+REST_STRAIN = Table("rest_strain", (
+    Field("name", "name", "", OPTIONAL, doc="unique (default: `rest_strain<i>`)"),
+    Field("beam", "name", "", REQUIRED, doc="the `[[beam]]` whose elements are actuated"),
+    Field("components", "list of strings", "", ["kappa_y", "kappa_z"],
+          doc='strain components among "gamma_x", "gamma_y", "gamma_z" (axial, shear), "kappa_x" (torsion), '
+              '"kappa_y", "kappa_z" (curvatures), or "all"'),
+    Field("elements", "list of integers", "-", OPTIONAL, doc="element numbers along the beam (default: all)"),
+    Field("per_element", "bool", "", False, doc="one input per element and component (default: one per component, "
+                                                "shared)"),
+    Field("initial", "coordinates", "- or 1/m", 0.0, doc="initial inputs (State.strain_input): one number for all, "
+                                                         "or one per input"),
+), doc="Rest-strain (curvature) actuation: inputs u added to the reference strain of the elements, eps_ref = eps0 + u "
+       "(formulation Sec. 11.3); set per instance and per step through State.strain_input.", array=True)
+
+TOP_KEYS = TOP_KEYS + ("tendon", "rest_strain")
+DOC_TABLES.update({"tendon": TENDON, "tendon.helix": TENDON_HELIX, "rest_strain": REST_STRAIN})
+
 DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "scene_format.md"
 _BLOCK = re.compile(r"(<!-- generated: ([\w.]+) -->\n)(.*?)(<!-- end generated -->)", re.S)
 
