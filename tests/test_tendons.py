@@ -95,6 +95,25 @@ def test_straight_tendon_bends_a_clamped_beam_into_the_exact_arc(n_elem, turn, d
     assert abs(np.arctan2(rot[1, 0], rot[0, 0]) % (2 * np.pi) - turn * np.pi) < 1e-9  # toward the tendon's side
 
 
+def test_tendon_ending_mid_beam_bends_only_its_run(device):
+    """A straight tendon terminating at node 3 of 6 elements: elements 0-2 take the exact arc of strain
+    (-T/EA, 0, 0, 0, 0, T r/EI), elements 3-5 stay straight and unstrained."""
+    b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+    beam = b.add_beam((0, 0, 0), (0.6, 0, 0), 6, ROD, SILICONE)
+    b.add_joint("rigid", None, beam.first)
+    k = ROD.stiffness(SILICONE)
+    r, tension = 0.008, 1.5
+    b.add_tendon(beam, offset=(0.0, -r), end=beam.nodes[3], tension=tension)
+    model, state = b.finalize(device=device)
+    solve_static(model, state, load_steps=4)
+    eps = np.array([-tension / k[0, 0], 0, 0, 0, tension * r / k[4, 4], 0])  # offset -r along z: kappa_y > 0
+    h = [np.eye(4)]
+    for e in range(6):
+        h.append(h[-1] @ se3np.exp(0.1 * (np.array([1.0, 0, 0, 0, 0, 0]) + (eps if e < 3 else 0))))
+    np.testing.assert_allclose(state.pose.numpy()[0], np.array(h), atol=1e-10)
+    assert state.positions[0, -1, 2] < -0.05  # toward the tendon's side (-z)
+
+
 def test_reference_rod_model_gives_the_exact_arc_of_a_straight_tendon():
     """The Rucker-Webster BVP (flexwarp/verify/tendon_rod.py) itself, on the closed form: a straight tendon gives
     the arc of curvature T r / EI and axial strain -T / EA."""
@@ -250,3 +269,23 @@ def test_bad_scene_tendons_give_one_located_line(old, new, field, text):
         load_scene(SCENE.replace(old, new, 1))
     msg = str(e.value)
     assert "\n" not in msg and msg.startswith("<scene>:") and f" {field}: " in msg and text in msg, msg
+
+
+def test_heterogeneous_batch_keeps_each_instances_route(device):
+    """Two builders with different offsets and tensions in one batch: each instance equals its own single build."""
+    from flexwarp.builder import finalize_batch
+
+    def build(y, tension):
+        b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+        beam = b.add_beam((0, 0, 0), (0.3, 0, 0), 3, ROD, SILICONE)
+        b.add_joint("rigid", None, beam.first)
+        b.add_tendon(beam, offset=(y, 0.002), tension=tension)
+        return b
+
+    model, state = finalize_batch([build(0.004, 1.0), build(-0.007, 2.0)], device=device)
+    assert model.tendon_seg_offset.shape[0] == 2
+    solve_static(model, state)
+    for i, (y, tension) in enumerate([(0.004, 1.0), (-0.007, 2.0)]):
+        m1, s1 = build(y, tension).finalize(device=device)
+        solve_static(m1, s1)
+        np.testing.assert_allclose(state.pose.numpy()[i], s1.pose.numpy()[0], atol=1e-12)
