@@ -26,6 +26,9 @@ strains [-], torsion and the curvatures about local y and z [1/m]."""
 
 STRAIN_UNITS = ("-", "-", "-", "1/m", "1/m", "1/m")
 
+MOMENT_COMPONENTS = ("m_x", "m_y", "m_z")
+"""Components of a distributed follower moment [N m/m] in the section frame (torsion, bending about y and z)."""
+
 
 @dataclass
 class TendonRecord:
@@ -72,8 +75,8 @@ class RestStrainRecord:
 
 @dataclass(frozen=True)
 class RestStrainHandle:
-    """A rest-strain input group: columns of State.strain_input (components in the order given, element by
-    element when per_element), component labels, elements and name."""
+    """A rest-strain (or follower-moment) input group: columns of State.strain_input (State.moment_input), the
+    components in the order given, element by element when per_element; component labels, elements and name."""
 
     index: int
     name: str
@@ -193,20 +196,47 @@ def helical_offsets(builder, beam, radius, turns, phase=0.0, end=None) -> np.nda
     return np.column_stack([r * np.cos(phi), r * np.sin(phi)])
 
 
-def _components(components):
+def _components(components, what, labels):
     if isinstance(components, str):
-        components = STRAIN_COMPONENTS if components == "all" else (components,)
+        components = labels if components == "all" else (components,)
     comps = []
     for c in components:
-        if c not in STRAIN_COMPONENTS:
-            raise InputError(f"rest_strain.components: each must be one of {list(STRAIN_COMPONENTS)} or 'all', "
-                             f"got {c!r}")
-        if STRAIN_COMPONENTS.index(c) in comps:
-            raise InputError(f"rest_strain.components: {c!r} is given twice")
-        comps.append(STRAIN_COMPONENTS.index(c))
+        if c not in labels:
+            raise InputError(f"{what}.components: each must be one of {list(labels)} or 'all', got {c!r}")
+        if labels.index(c) in comps:
+            raise InputError(f"{what}.components: {c!r} is given twice")
+        comps.append(labels.index(c))
     if not comps:
-        raise InputError("rest_strain.components must name at least one component")
+        raise InputError(f"{what}.components must name at least one component")
     return tuple(comps)
+
+
+def _add_inputs(records, what, labels, beam, components, elements, per_element, initial, name):
+    """An input group on elements of a beam, appended to `records` (rest strains or follower moments)."""
+    comps = _components(components, what, labels)
+    belems = list(getattr(beam, "elements", []))
+    if not belems:
+        raise InputError(f"{what}.beam must be a Beam returned by add_beam of this builder, got {beam!r}")
+    idx = range(len(belems)) if elements is None else elements
+    try:
+        idx = [int(k) for k in idx if not isinstance(k, bool) and 0 <= int(k) < len(belems) and int(k) == k]
+    except (TypeError, ValueError):
+        idx = []
+    if not idx or (elements is not None and len(idx) != len(list(elements))) or len(set(idx)) != len(idx):
+        raise InputError(f"{what}.elements must be distinct element numbers 0..{len(belems) - 1} of beam "
+                         f"{beam.name!r}, got {elements!r}")
+    first = sum(r.n_inputs for r in records)
+    rec = RestStrainRecord([belems[k] for k in idx], comps, bool(per_element), first, np.zeros(0),
+                           name or f"{what}{len(records)}")
+    init = np.zeros(rec.n_inputs) if initial is None else np.asarray(initial, dtype=np.float64).reshape(-1)
+    if init.size == 1 and rec.n_inputs > 1:
+        init = np.full(rec.n_inputs, init[0])
+    if init.shape != (rec.n_inputs,) or not np.all(np.isfinite(init)):
+        raise InputError(f"{what}.initial must be {rec.n_inputs} finite numbers, got {initial!r}")
+    rec.initial = init
+    records.append(rec)
+    cols = tuple(range(first, first + rec.n_inputs))
+    return RestStrainHandle(len(records) - 1, rec.name, cols, tuple(labels[c] for c in comps), tuple(rec.elements))
 
 
 def add_rest_strain(builder, beam, components=("kappa_y", "kappa_z"), elements=None, per_element=False,
@@ -214,38 +244,24 @@ def add_rest_strain(builder, beam, components=("kappa_y", "kappa_z"), elements=N
     """Rest-strain inputs u added to the reference strain of `elements` of `beam` (indices along the beam, default
     all): eps_ref = eps0 + u (Sec. 11.3). One input per component shared by the elements, or one per element and
     component (per_element). initial: the starting inputs (default 0) [-, 1/m]."""
-    comps = _components(components)
-    belems = list(getattr(beam, "elements", []))
-    if not belems:
-        raise InputError(f"rest_strain.beam must be a Beam returned by add_beam of this builder, got {beam!r}")
-    idx = range(len(belems)) if elements is None else elements
-    try:
-        idx = [int(k) for k in idx if not isinstance(k, bool) and 0 <= int(k) < len(belems) and int(k) == k]
-    except (TypeError, ValueError):
-        idx = []
-    if not idx or (elements is not None and len(idx) != len(list(elements))) or len(set(idx)) != len(idx):
-        raise InputError(f"rest_strain.elements must be distinct element numbers 0..{len(belems) - 1} of beam "
-                         f"{beam.name!r}, got {elements!r}")
-    first = sum(r.n_inputs for r in builder.rest_strains)
-    rec = RestStrainRecord([belems[k] for k in idx], comps, bool(per_element), first, np.zeros(0),
-                           name or f"rest_strain{len(builder.rest_strains)}")
-    init = np.zeros(rec.n_inputs) if initial is None else np.asarray(initial, dtype=np.float64).reshape(-1)
-    if init.size == 1 and rec.n_inputs > 1:
-        init = np.full(rec.n_inputs, init[0])
-    if init.shape != (rec.n_inputs,) or not np.all(np.isfinite(init)):
-        raise InputError(f"rest_strain.initial must be {rec.n_inputs} finite numbers, got {initial!r}")
-    rec.initial = init
-    builder.rest_strains.append(rec)
-    cols = tuple(range(first, first + rec.n_inputs))
-    return RestStrainHandle(len(builder.rest_strains) - 1, rec.name, cols,
-                            tuple(STRAIN_COMPONENTS[c] for c in comps), tuple(rec.elements))
+    return _add_inputs(builder.rest_strains, "rest_strain", STRAIN_COMPONENTS, beam, components, elements,
+                       per_element, initial, name)
+
+
+def add_follower_moment(builder, beam, components=("m_y", "m_z"), elements=None, per_element=False, initial=None,
+                        name=None) -> RestStrainHandle:
+    """Distributed follower moments mu [N m/m] in the section frame on `elements` of `beam` (Sec. 11.4), lumped
+    onto the element's nodes; inputs in State.moment_input, laid out as for add_rest_strain."""
+    return _add_inputs(builder.follower_moments, "follower_moment", MOMENT_COMPONENTS, beam, components, elements,
+                       per_element, initial, name)
 
 
 # ---- finalize ----
 def topology(builder) -> dict:
     """What must agree across the builders of one batch (offsets and initial values may differ)."""
     return dict(tendons=[(t.elements, t.name) for t in builder.tendons],
-                rest=[(r.elements, r.components, r.per_element, r.name) for r in builder.rest_strains])
+                rest=[(r.elements, r.components, r.per_element, r.name) for r in builder.rest_strains],
+                moment=[(r.elements, r.components, r.per_element, r.name) for r in builder.follower_moments])
 
 
 def _segments(builder):
@@ -258,10 +274,10 @@ def _segments(builder):
     return sorted(by_elem.items())
 
 
-def _rest_maps(builder, n_elem):
+def _rest_maps(records, n_elem):
     """CSR over elements of (input column, component) pairs."""
     per = [[] for _ in range(n_elem)]
-    for r in builder.rest_strains:
+    for r in records:
         for k, e in enumerate(r.elements):
             for c, comp in enumerate(r.components):
                 per[e].append((r.column(k, c), comp))
@@ -284,26 +300,35 @@ def attach_model(model, builders, device):
     offs = [np.array([o for _, s in _segments(b) for _, o in s] or [np.zeros(6)])[None] for b in builders]
     same = all(np.array_equal(offs[0], o) for o in offs[1:])
     model.tendon_seg_offset = wp.array(offs[0] if same else np.concatenate(offs), dtype=vec6d, device=device)
-    start, col, comp = _rest_maps(b0, model.n_elem) if model.n_strain_input else ([0], [0], [0])
+    start, col, comp = _rest_maps(b0.rest_strains, model.n_elem) if model.n_strain_input else ([0], [0], [0])
     model.rest_start, model.rest_input, model.rest_comp = iarr(start), iarr(col), iarr(comp)
+    model.n_moment_input = sum(r.n_inputs for r in b0.follower_moments)
+    start, col, comp = _rest_maps(b0.follower_moments, model.n_elem)
+    elems = [e for e in range(model.n_elem) if start[e + 1] > start[e]]
+    model.n_moment_elem = len(elems)
+    model.moment_elem = iarr(elems or [0])
+    model.moment_start = iarr([start[e] for e in elems] + [start[-1]])
+    model.moment_input, model.moment_comp = iarr(col), iarr(comp)
     model.names["tendons"] = [t.name for t in b0.tendons]
-    model.names["strain_inputs"] = [f"{r.name}.{STRAIN_COMPONENTS[c]}" + (f"[{e}]" if r.per_element else "")
-                                    for r in b0.rest_strains for e in (r.elements if r.per_element else [None])
-                                    for c in r.components]
+    model.names["strain_inputs"] = _input_names(b0.rest_strains, STRAIN_COMPONENTS)
+    model.names["moment_inputs"] = _input_names(b0.follower_moments, MOMENT_COMPONENTS)
+
+
+def _input_names(records, labels):
+    return [f"{r.name}.{labels[c]}" + (f"[{e}]" if r.per_element else "") for r in records
+            for e in (r.elements if r.per_element else [None]) for c in r.components]
 
 
 def initial_inputs(builders, batch):
-    """(tendon tensions (B, max(n_tendon, 1)) [N], strain inputs (B, max(n_input, 1))) from the builders."""
-    rows_t, rows_s = [], []
+    """(tendon tensions (B, max(n_tendon, 1)) [N], strain inputs (B, max(n_input, 1)), follower-moment inputs
+    (B, max(n_moment_input, 1)) [N m/m]) from the builders."""
+    rows = [[], [], []]
     for b in builders:
-        t = np.zeros(max(len(b.tendons), 1))
-        t[: len(b.tendons)] = [x.tension for x in b.tendons]
-        s = np.concatenate([np.zeros(0)] + [r.initial for r in b.rest_strains])
-        rows_t.append(t)
-        rows_s.append(np.concatenate([s, np.zeros(max(s.size, 1) - s.size)]))
-    if len(builders) == 1:
-        rows_t, rows_s = rows_t * batch, rows_s * batch
-    return np.array(rows_t), np.array(rows_s)
+        for k, vals in enumerate(([x.tension for x in b.tendons], [r.initial for r in b.rest_strains],
+                                  [r.initial for r in b.follower_moments])):
+            v = np.concatenate([np.zeros(0)] + [np.atleast_1d(x) for x in vals])
+            rows[k].append(np.concatenate([v, np.zeros(max(v.size, 1) - v.size)]))
+    return tuple(np.array(r * batch if len(builders) == 1 else r) for r in rows)
 
 
 # ---- inputs per step ----
@@ -342,6 +367,14 @@ def set_tendon_tension(model, state, tension):
         raise InputError(f"tendon_tension[{b}, {k}] ({name!r}) must be >= 0 [N] (a tendon cannot push), got "
                          f"{a[b, k]!r}")
     _assign(state.tendon_tension, a, state.tendon_tension.shape[1])
+
+
+def set_moment_input(model, state, values):
+    """Writes the follower-moment inputs [N m/m] into State.moment_input: (B, n), (n,) or a number."""
+    if model.n_moment_input == 0:
+        raise InputError("set_moment_input: the model has no follower-moment inputs")
+    a = _input_matrix("moment_input", values, model.batch, model.n_moment_input)
+    _assign(state.moment_input, a, state.moment_input.shape[1])
 
 
 def set_strain_input(model, state, values):

@@ -212,6 +212,7 @@ class SceneBuilder:
         self.joints: list[JointRecord] = []
         self.tendons: list = []  # actuation.TendonRecord
         self.rest_strains: list = []  # actuation.RestStrainRecord
+        self.follower_moments: list = []  # actuation.RestStrainRecord (moment components)
 
     # ---- nodes and bodies ----
     def add_node(self, pose=None, name=None) -> int:
@@ -330,6 +331,11 @@ class SceneBuilder:
         """Rest-strain (curvature) inputs of a beam's elements; see flexwarp.actuation.add_rest_strain. Returns a
         RestStrainHandle (columns of State.strain_input)."""
         return actuation.add_rest_strain(self, beam, components, elements, per_element, initial, name)
+
+    def add_follower_moment(self, beam, components=("m_y", "m_z"), elements=None, per_element=False, initial=None,
+                            name=None):
+        """Distributed follower moments [N m/m] on a beam's elements; see flexwarp.actuation.add_follower_moment."""
+        return actuation.add_follower_moment(self, beam, components, elements, per_element, initial, name)
 
     # ---- joints ----
     def add_joint(self, kind, parent, child, position=None, axis=(0, 0, 1), frame=None, pitch=0.0, drive=None,
@@ -529,8 +535,8 @@ def finalize_batch(builders, device: str = "cpu", batch: int | None = None):
     state.v.assign(wp.array(st["v"], dtype=wp.float64, device=device))
     state.drive_target.assign(wp.array(st["drive_target"], dtype=wp.vec3d, device=device))
     actuation.attach_model(model, builders, device)  # tendons and rest strain (issue 13)
-    tension, strain = actuation.initial_inputs(builders, nb)
-    state.tendon_tension, state.strain_input = (wp.array(x, dtype=wp.float64, device=device) for x in (tension, strain))
+    state.tendon_tension, state.strain_input, state.moment_input = (
+        wp.array(x, dtype=wp.float64, device=device) for x in actuation.initial_inputs(builders, nb))
     return model, state
 
 
@@ -549,4 +555,5 @@ def make_state(model: Model, device: str | None = None) -> State:
         drive_target=wp.zeros((b, max(3 * model.n_joint, 1)), dtype=wp.vec3d, device=dev),
         load_factor=wp.array(np.ones(b), dtype=wp.float64, device=dev),
         tendon_tension=z(b, max(model.n_tendon, 1)), strain_input=z(b, max(model.n_strain_input, 1)),
+        moment_input=z(b, max(model.n_moment_input, 1)),
     )

@@ -53,6 +53,10 @@ class Model:
       rest_start: first rest-strain map of each element, (ne + 1,) int ((1,) without rest-strain inputs).
       rest_input, rest_comp: input column (of State.strain_input) and strain component (0..5, flexwarp.actuation.
         STRAIN_COMPONENTS) of each map, (max(nmap, 1),) int.
+      n_moment_input: follower-moment inputs nm; n_moment_elem: elements carrying them nme.
+      moment_elem: those elements, (max(nme, 1),) int; moment_start: their first map, (nme + 1,) int.
+      moment_input, moment_comp: input column (of State.moment_input) and moment component (0..2) of each map,
+        (max(nmap, 1),) int.
     """
 
     batch: int
@@ -93,6 +97,12 @@ class Model:
     rest_start: wp.array | None = None
     rest_input: wp.array | None = None
     rest_comp: wp.array | None = None
+    n_moment_input: int = 0
+    n_moment_elem: int = 0
+    moment_elem: wp.array | None = None
+    moment_start: wp.array | None = None
+    moment_input: wp.array | None = None
+    moment_comp: wp.array | None = None
 
     @property
     def nq(self) -> int:
@@ -134,6 +144,8 @@ class State:
         reads a negative one as 0), (B, max(nt, 1)).
       strain_input: rest-strain inputs added to the reference strain of their elements [-, 1/m] (Sec. 11.3),
         (B, max(ns, 1)).
+      moment_input: distributed follower moments [N m/m] in the section frames of their elements (Sec. 11.4),
+        (B, max(nm, 1)).
     """
 
     pose: wp.array
@@ -152,6 +164,7 @@ class State:
     load_factor: wp.array
     tendon_tension: wp.array
     strain_input: wp.array
+    moment_input: wp.array
 
     def copy(self) -> "State":
         return State(**{f.name: wp.clone(getattr(self, f.name)) for f in fields(self)})

@@ -159,3 +159,79 @@ def test_bad_scene_rest_strain_gives_one_located_line(old, new, field, text):
         load_scene(SCENE.replace(old, new, 1))
     msg = str(e.value)
     assert "\n" not in msg and msg.startswith("<scene>:") and f" {field}: " in msg and text in msg, msg
+
+
+# ---- distributed follower moments (Sec. 11.4) ----
+def test_uniform_follower_moment_gives_the_clamped_rods_closed_form(device):
+    """A uniform follower moment mu about local z on a weightless clamped beam: the internal moment is
+    mu (L - s), so the section angle is theta(s) = mu (L s - s^2 / 2) / EI (exact at the nodes: the lumped load
+    gives each element the moment at its midpoint) and the tip converges at order 2 to the integral of
+    (cos theta, sin theta) (scipy quad)."""
+    from scipy.integrate import quad
+
+    from flexwarp.actuation import set_moment_input
+
+    length = 0.5
+    ei = ROD.stiffness(SILICONE)[5, 5]
+    mu = 1.6 * np.pi * ei / length**2  # tip angle 0.8 pi
+    theta = lambda s: mu * (length * s - s * s / 2) / ei  # noqa: E731
+    tip = np.array([quad(lambda s: np.cos(theta(s)), 0, length, epsabs=1e-14)[0],
+                    quad(lambda s: np.sin(theta(s)), 0, length, epsabs=1e-14)[0]])
+    errors = []
+    for n_elem in (4, 8, 16):
+        b, beam = clamped(n_elem, length)
+        h = b.add_follower_moment(beam, components=("m_z",))
+        model, state = b.finalize(device=device)
+        set_moment_input(model, state, mu)
+        solve_static(model, state, load_steps=8, max_iter=100)
+        rot = state.rotations[0]
+        s = np.linspace(0, length, n_elem + 1)
+        np.testing.assert_allclose(np.unwrap(np.arctan2(rot[:, 1, 0], rot[:, 0, 0])), theta(s), atol=1e-9)
+        pos = state.positions[0]
+        np.testing.assert_allclose(pos[:, 2], 0.0, atol=1e-12)
+        errors.append(np.linalg.norm(pos[-1, :2] - tip))
+    assert h.columns == (0,) and model.n_moment_elem == 16
+    rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all((rates > 1.9) & (rates < 2.1)), (errors, rates)
+
+
+def test_follower_moment_has_no_tangent_and_its_residual_scales(rng, device):
+    """The follower moment is fixed in the section frames: the assembled tangent (beam + moments) still equals
+    central finite differences, and the load adds -(L/2) mu to each node of its element."""
+    from flexwarp.actuation import set_moment_input
+
+    b, beam = clamped(3)
+    b.add_follower_moment(beam, components="all", elements=[0, 2], per_element=True)
+    model, state = b.finalize(device=device)
+    u = np.array([0.3, -0.2, 0.5, 0.1, 0.4, -0.6])
+    set_moment_input(model, state, u)
+    ev = Evaluator(model, state)
+    pose, q = jittered_state(b, model, rng, pose_scale=0.02, rot_scale=0.2)
+    z, lam = np.zeros(model.nq), np.zeros(model.nc)
+    r1, mat = ev.eval(pose, q, z, z, lam, (1.0, 1.0, 0.0, 0.0))
+    fd = config_jacobian_fd(ev, pose, q, z, z, lam)
+    np.testing.assert_allclose(mat[:, : model.nq], fd, atol=2e-7 * np.abs(fd).max())
+    r2, _ = ev.eval(pose, q, z, z, lam, (2.0, 1.0, 0.0, 0.0))
+    np.testing.assert_allclose(r2[: model.nq], 2 * r1[: model.nq], atol=1e-12)  # rows times res_scale
+    set_moment_input(model, state, 0.0)
+    r1b, _ = ev.eval(pose, q, z, z, lam, (1.0, 1.0, 0.0, 0.0))
+    le = 0.5 / 3
+    expect = np.zeros(model.nq)
+    for k, e in enumerate((0, 2)):
+        for node in (e, e + 1):
+            expect[6 * node + 3 : 6 * node + 6] -= le / 2 * u[3 * k : 3 * k + 3]
+    np.testing.assert_allclose((r1 - r1b)[: model.nq], expect, atol=1e-12)
+
+
+def test_scene_file_follower_moment_reaches_the_state(device):
+    from flexwarp.io.scene_loader import load_scene
+
+    text = SCENE.replace("[[rest_strain]]", "[[follower_moment]]").replace('["kappa_y", "kappa_z"]', '["m_x", "m_z"]')
+    b, _, _ = load_scene(text)
+    (rec,) = b.follower_moments
+    assert rec.components == (0, 2) and rec.elements == [1, 2] and not b.rest_strains
+    model, state = b.finalize(device=device)
+    np.testing.assert_array_equal(state.moment_input.numpy(), [[0.5, 1.0, 1.5, 2.0]])
+    assert model.n_moment_elem == 2 and model.n_strain_input == 0
+    with pytest.raises(InputError, match=r"<scene>:\d+: follower_moment\[0\]\.components: expected"):
+        load_scene(text.replace('["m_x", "m_z"]', '["kappa_z"]'))

@@ -1,7 +1,8 @@
-"""The readers of the scene-file actuation tables (issue 13): [[tendon]] (with its helix table) and [[rest_strain]].
-Each reads its declared fields (flexwarp.io.scene_schema: TENDON, TENDON_HELIX, REST_STRAIN), checks what the
-declarations cannot (eyelets inside the section, a termination on the same beam after the start), and adds to the
-builder of a SceneContext; the initial tensions and inputs reach the State at finalize."""
+"""The readers of the scene-file actuation tables (issue 13): [[tendon]] (with its helix table), [[rest_strain]] and
+[[follower_moment]]. Each reads its declared fields (flexwarp.io.scene_schema: TENDON, TENDON_HELIX, REST_STRAIN,
+FOLLOWER_MOMENT), checks what the declarations cannot (eyelets inside the section, a termination on the same beam
+after the start), and adds to the builder of a SceneContext; the initial tensions and inputs reach the State at
+finalize."""
 from __future__ import annotations
 
 import numpy as np
@@ -87,20 +88,21 @@ def read_tendons(sc):
         _read_tendon(sc, i, it, names)
 
 
-def _components(sc, w, v):
+def _components(sc, w, v, labels):
     if v == "all":
-        return actuation.STRAIN_COMPONENTS
-    ok = isinstance(v, list) and v and all(isinstance(c, str) and c in actuation.STRAIN_COMPONENTS for c in v)
+        return labels
+    ok = isinstance(v, list) and v and all(isinstance(c, str) and c in labels for c in v)
     if not ok or len(set(v)) != len(v):
-        raise sc.ctx.expected(w, f'"all" or a list of distinct names from {list(actuation.STRAIN_COMPONENTS)}', v)
+        raise sc.ctx.expected(w, f'"all" or a list of distinct names from {list(labels)}', v)
     return tuple(v)
 
 
-def _read_rest_strain(sc, i, it):
-    ctx, w = sc.ctx, Where("rest_strain", i)
-    f = schema.REST_STRAIN.read(ctx, w, it)
+def _read_inputs(sc, w, it, table, labels, add):
+    """A [[rest_strain]] or [[follower_moment]] table: an input group on elements of a beam."""
+    ctx = sc.ctx
+    f = table.read(ctx, w, it)
     beam = _beam(sc, w / "beam", f["beam"])
-    comps = _components(sc, w / "components", f["components"])
+    comps = _components(sc, w / "components", f["components"], labels)
     elems = None
     if "elements" in f:
         v, ne = f["elements"], len(beam.elements)
@@ -111,10 +113,17 @@ def _read_rest_strain(sc, i, it):
                                                f"{beam.name!r}", v)
         elems = v
     n_in = len(comps) * (len(elems or beam.elements) if f["per_element"] else 1)
-    init = read_declared_coordinates(ctx, w / "initial", it.get("initial", 0.0), n_in, schema.REST_STRAIN["initial"])
-    ctx.wrap(w, sc.b.add_rest_strain, beam, comps, elems, f["per_element"], init, f.get("name"))
+    init = read_declared_coordinates(ctx, w / "initial", it.get("initial", 0.0), n_in, table["initial"])
+    ctx.wrap(w, add, beam, comps, elems, f["per_element"], init, f.get("name"))
 
 
 def read_rest_strains(sc):
     for i, it in enumerate(readers.read_array_of_tables(sc.ctx, sc.data, "rest_strain")):
-        _read_rest_strain(sc, i, it)
+        _read_inputs(sc, Where("rest_strain", i), it, schema.REST_STRAIN, actuation.STRAIN_COMPONENTS,
+                     sc.b.add_rest_strain)
+
+
+def read_follower_moments(sc):
+    for i, it in enumerate(readers.read_array_of_tables(sc.ctx, sc.data, "follower_moment")):
+        _read_inputs(sc, Where("follower_moment", i), it, schema.FOLLOWER_MOMENT, actuation.MOMENT_COMPONENTS,
+                     sc.b.add_follower_moment)

@@ -13,7 +13,7 @@ from it) in docs/scene_format.md; in short::
                  qdot_init, drive = {type = ..., ...}
     [[load]]     at, force, moment
     [[tendon]]   name, beam, offset | offsets | helix = {radius, turns, phase}, end, tension
-    [[rest_strain]]  name, beam, components, elements, per_element, initial
+    [[rest_strain]], [[follower_moment]]  name, beam, components, elements, per_element, initial
     [initial]    omega, point, [[initial.velocity]] at, linear, angular
     [record]     frames = ["link2.end", ...], every
     [solver]     dt, t_end, and flexwarp.solver.SolverOptions' fields
@@ -116,6 +116,7 @@ def load_scene(path_or_text, base_dir=None, check=True):
     scene_tables.read_loads(sc)
     actuation_tables.read_tendons(sc)  # [[tendon]], [[rest_strain]] (issue 13)
     actuation_tables.read_rest_strains(sc)
+    actuation_tables.read_follower_moments(sc)
     scene_tables.read_initial(sc)
     record = scene_tables.read_record(sc)
     solver = scene_tables.read_solver(sc)

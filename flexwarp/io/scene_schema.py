@@ -218,7 +218,7 @@ DOC_TABLES = {
 }
 """Marker key in docs/scene_format.md -> the table generated there."""
 
-# ---- actuation (issue 13): [[tendon]] and [[rest_strain]], read by flexwarp.io.actuation_tables ----
+# ---- actuation (issue 13): [[tendon]], [[rest_strain]], [[follower_moment]], read by io.actuation_tables ----
 TENDON = Table("tendon", (
     Field("name", "name", "", OPTIONAL, doc="unique among tendons (default: `tendon<i>`, i its index)"),
     Field("beam", "name", "", REQUIRED, doc="the `[[beam]]` the tendon runs along, from its start node"),
@@ -252,8 +252,22 @@ REST_STRAIN = Table("rest_strain", (
 ), doc="Rest-strain (curvature) actuation: inputs u added to the reference strain of the elements, eps_ref = eps0 + u "
        "(formulation Sec. 11.3); set per instance and per step through State.strain_input.", array=True)
 
-TOP_KEYS = TOP_KEYS + ("tendon", "rest_strain")
-DOC_TABLES.update({"tendon": TENDON, "tendon.helix": TENDON_HELIX, "rest_strain": REST_STRAIN})
+FOLLOWER_MOMENT = Table("follower_moment", (
+    Field("name", "name", "", OPTIONAL, doc="unique (default: `follower_moment<i>`)"),
+    Field("beam", "name", "", REQUIRED, doc="the `[[beam]]` whose elements are loaded"),
+    Field("components", "list of strings", "", ["m_y", "m_z"],
+          doc='moment components among "m_x" (torsion), "m_y", "m_z" (bending), or "all"'),
+    Field("elements", "list of integers", "-", OPTIONAL, doc="element numbers along the beam (default: all)"),
+    Field("per_element", "bool", "", False, doc="one input per element and component (default: one per component, "
+                                                "shared)"),
+    Field("initial", "coordinates", "N m/m", 0.0, doc="initial inputs (State.moment_input): one number for all, or "
+                                                      "one per input"),
+), doc="Distributed follower moments per length, fixed in the section frames of the elements and lumped onto their "
+       "nodes (formulation Sec. 11.4); set per instance and per step through State.moment_input.", array=True)
+
+TOP_KEYS = TOP_KEYS + ("tendon", "rest_strain", "follower_moment")
+DOC_TABLES.update({"tendon": TENDON, "tendon.helix": TENDON_HELIX, "rest_strain": REST_STRAIN,
+                   "follower_moment": FOLLOWER_MOMENT})
 
 DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "scene_format.md"
 _BLOCK = re.compile(r"(<!-- generated: ([\w.]+) -->\n)(.*?)(<!-- end generated -->)", re.S)

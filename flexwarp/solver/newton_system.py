@@ -6,7 +6,15 @@ import numpy as np
 import warp as wp
 
 from flexwarp.errors import InputError
-from flexwarp.kernels import beam_element, beam_inertia_element, joints, linear_solvers, nodes, tendon_load
+from flexwarp.kernels import (
+    beam_element,
+    beam_inertia_element,
+    follower_moment,
+    joints,
+    linear_solvers,
+    nodes,
+    tendon_load,
+)
 from flexwarp.kernels.lie import mat66d, vec6d
 from flexwarp.model import Model, State
 from flexwarp.solver.elimination import elimination_plan
@@ -36,6 +44,11 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
                               model.tendon_seg_offset, ws.active, pose, tan, state.tendon_tension, state.load_factor,
                               f(res_scale), f(k_scale)],
                       outputs=[ws.eres, ws.ediag, ws.offd], device=dev)
+        if model.n_moment_elem:  # distributed follower moments (formulation Sec. 11.4)
+            wp.launch(follower_moment.follower_moments, dim=(model.n_moment_elem, b),
+                      inputs=[model.elem_length, model.moment_elem, model.moment_start, model.moment_input,
+                              model.moment_comp, ws.active, state.moment_input, state.load_factor, f(res_scale)],
+                      outputs=[ws.eres], device=dev)
         if model.inertia == "consistent":
             wp.launch(beam_inertia_element.beam_inertia_consistent, dim=(model.n_elem, b),
                       inputs=[model.elem_node, model.elem_length, model.elem_mass, g, ws.active, pose, tan, v, vdot,
