@@ -42,6 +42,8 @@ def tendon_point(d: vec6d, ra: wp.vec3d, rb: wp.vec3d, sig: wp.float64):
 @wp.func
 def tendon_gradient(d: vec6d, ra: wp.vec3d, rb: wp.vec3d):
     """g = d ell / d d and H = d2 ell / d d2 of one tendon along one element (11.1, 11.2)."""
+    if ra == rb:  # constant offset: the integrand is constant, one point is exact
+        return tendon_point(d, ra, rb, _G1)
     g0, h0 = tendon_point(d, ra, rb, _G0)
     g1, h1 = tendon_point(d, ra, rb, _G1)
     g2, h2 = tendon_point(d, ra, rb, _G2)
