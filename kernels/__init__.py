@@ -9,6 +9,8 @@ One file, one job:
   consistent_gravity  consistent gravity load of a beam element (Sec. 2.5)
   beam_inertia_element  element kernel adding both to the element slots
   nodes               node mass, gyroscopic forces, gravity, dead loads; gathers the element slots (Sec. 3)
+  tendon_load         tendon loads and tangents added to the element slots (Sec. 11.1, 11.2)
+  follower_moment     distributed follower moments lumped into the element slots (Sec. 11.4)
   drive_law           prescribed joint motion q(t) (Sec. 4.4)
   joints              joint constraints, their gradients and the passive coordinates' rows (Sec. 4.2)
   joint_charts        re-charting of planar and spherical joint coordinates past pi (Sec. 4.2)
