@@ -1,8 +1,10 @@
-"""Soft-robot actuation of beams (issue 13): tendons routed through eyelets of a beam's nodes, and rest-strain
-(curvature) inputs of chosen elements (formulation Sec. 11). SceneBuilder.add_tendon / add_rest_strain call
-add_tendon / add_rest_strain here; finalize_batch calls attach_model and initial_inputs. Inputs change per
-instance and per step through State.tendon_tension [N] and State.strain_input (set_tendon_tension,
-set_strain_input validate them).
+"""Soft-robot actuation of beams (issue 13): tendons routed through eyelets of a beam's nodes, rest-strain
+(curvature) inputs and distributed follower moments on chosen elements (formulation Sec. 11).
+SceneBuilder.add_tendon / add_rest_strain / add_follower_moment call the functions of the same names here;
+finalize_batch calls attach_model and initial_inputs. Inputs change per instance and per step through
+State.tendon_tension [N], State.strain_input [-, 1/m] and State.moment_input [N m/m]: set_tendon_tension (which
+refuses a negative tension), set_strain_input and set_moment_input validate and copy host values; a program may
+also write those arrays directly on the device (a negative tension then reads as 0 in the kernel).
 
 What is supported: a tendon runs along consecutive nodes of one beam, from the beam's first node to `end` (the
 beam's last node or any later node of the same beam: it may terminate mid-beam); its actuator is carried by the
@@ -287,7 +289,8 @@ def _rest_maps(records, n_elem):
 
 
 def attach_model(model, builders, device):
-    """Adds the tendon and rest-strain fields of Model (flexwarp.model) from the builders of one batch."""
+    """Adds the tendon, rest-strain and follower-moment fields of Model (flexwarp.model) from the builders of one
+    batch."""
     b0 = builders[0]
     iarr = lambda x: wp.array(np.asarray(x, np.int32), dtype=int, device=device)  # noqa: E731
     model.n_tendon = len(b0.tendons)
