@@ -150,6 +150,37 @@ def test_helical_tendons_converge_to_the_cosserat_rod_model_at_order_two(device)
     assert errors[-1] < 2e-4
 
 
+def test_reference_routes_derivatives_are_central_differences():
+    route = HelicalRoute(0.009, 0.25, 0.2, 0.3, radius_end=0.003)
+    s, h = np.linspace(0, 0.3, 7), 1e-6
+    r, rd, rdd = route(s)
+    np.testing.assert_allclose((route(s + h)[0] - route(s - h)[0]) / (2 * h), rd, atol=1e-9)
+    np.testing.assert_allclose((route(s + h)[1] - route(s - h)[1]) / (2 * h), rdd, atol=1e-8)
+    np.testing.assert_allclose(np.linalg.norm(r, axis=1), 0.009 - 0.02 * s, atol=1e-15)
+
+
+def test_tapered_helical_route_from_a_table_converges_to_the_cosserat_rod_model(device):
+    """A tendon whose radius tapers from 9 to 3 mm while it makes a quarter turn, given as a table of offsets (one
+    per node): the tip converges at order 2 to the Rucker-Webster BVP of the same route."""
+    k = ROD.stiffness(SILICONE)
+    length = 0.3
+    route = HelicalRoute(0.009, 0.25, 0.2, length, radius_end=0.003)
+    _, p_ref, _ = solve_tendon_rod(length, k, [(2.5, route)])
+    errors = []
+    for n_elem in (4, 8, 16):
+        b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+        beam = b.add_beam((0, 0, 0), (length, 0, 0), n_elem, ROD, SILICONE)
+        b.add_joint("rigid", None, beam.first)
+        r = route(np.linspace(0, length, n_elem + 1))[0]
+        b.add_tendon(beam, offsets=r[:, 1:], tension=2.5)
+        model, state = b.finalize(device=device)
+        solve_static(model, state, load_steps=2)
+        errors.append(np.linalg.norm(state.positions[0, -1] - p_ref[-1]))
+    assert np.linalg.norm(p_ref[-1] - [length, 0, 0]) > 0.03
+    rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all((rates > 1.8) & (rates < 2.2)), (errors, rates)
+
+
 def test_dynamic_tendon_driven_beam_converges_with_generalized_alpha(device):
     """A heavy silicone cantilever, two instances: no tension, and a tension ramping to 12 N. Stepped at h = 1e-2,
     every step converges in a few iterations, and the tendon lifts the second tip above the first."""

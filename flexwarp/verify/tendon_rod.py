@@ -35,21 +35,26 @@ def _mv(m, x):
 
 @dataclass(frozen=True)
 class HelicalRoute:
-    """r(s) = radius (0, cos phi, sin phi), phi = phase + 2 pi turns s / length: a straight route when turns = 0."""
+    """r(s) = rho(s) (0, cos phi, sin phi), phi = phase + 2 pi turns s / length, rho(s) = radius + (radius_end -
+    radius) s / length (radius_end None: constant): straight when turns = 0, tapered when radius_end differs."""
 
     radius: float
     turns: float
     phase: float
     length: float
+    radius_end: float | None = None
 
     def __call__(self, s):
         """r, r', r'' at the points s (m,) (body frame), each (m, 3) [m, -, 1/m]."""
         w = 2 * math.pi * self.turns / self.length
-        phi = self.phase + w * np.atleast_1d(np.asarray(s, dtype=float))
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        phi = self.phase + w * s
         c, sn, z = np.cos(phi), np.sin(phi), np.zeros(phi.shape)
-        rho = self.radius
-        return (np.column_stack([z, rho * c, rho * sn]), np.column_stack([z, -rho * w * sn, rho * w * c]),
-                np.column_stack([z, -rho * w * w * c, -rho * w * w * sn]))
+        drho = 0.0 if self.radius_end is None else (self.radius_end - self.radius) / self.length
+        rho = self.radius + drho * s
+        e, de = np.column_stack([z, c, sn]), np.column_stack([z, -sn, c])  # de/dphi; d2e/dphi2 = -e
+        return (rho[:, None] * e, drho * e + (rho * w)[:, None] * de,
+                2 * drho * w * de - (rho * w * w)[:, None] * e)
 
 
 def _rates(s, y, kse, kbt, tendons):
