@@ -1,0 +1,166 @@
+"""A soft arm: one tapered SE(3) beam clamped at its base, actuated by four tendons at 90 degrees or by rest
+curvature (docs/soft_arm.md).
+
+Default data: the arm of PyElastica's RL case 1, 3D tracking (Naughton et al. 2021, "Elastica: a compliant
+mechanics environment for soft robotic control", repository GazzolaLab/Elastica-RL-control, Case1/
+logging_bio_args.py and Case1/set_environment.py): length 1 m along +y from the origin, radius 0.05 m at base and
+tip, E = 1e7 Pa, Poisson ratio 0.5 (G = E/3), density 1000 kg/m^3, 20 elements, no gravity. The section is the
+one PyElastica's CosseratRod builds (rod/factory_function.py): shear coefficient 27/28, J = 2 I, rotational
+inertia rho (I, I, 2 I); radii per element linspace(base_radius, tip_radius, elements) as there. A tapered arm is
+`tip_radius < base_radius`: every element has its own section (a chain of one-element beams).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flexwarp import se3np
+from flexwarp.builder import Beam, SceneBuilder, beam_frame
+from flexwarp.errors import InputError
+from flexwarp.sections import Section
+
+ACTUATIONS = ("tendon", "curvature", "none")
+TENDON_ANGLES = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)  # about the arm axis, from the section's local y
+
+
+@dataclass
+class SoftArmSpec:
+    """Soft arm data [SI]. poisson sets G = E / (2 (1 + poisson)) (0.5 allowed: the arm is a rod model, not a
+    3D solid); tendon_offset: eyelet distance from the axis as a fraction of the local radius."""
+
+    length: float = 1.0
+    base_radius: float = 0.05
+    tip_radius: float = 0.05
+    elements: int = 20
+    E: float = 1e7
+    poisson: float = 0.5
+    rho: float = 1000.0
+    shear_coefficient: float = 27.0 / 28.0
+    direction: tuple = (0.0, 1.0, 0.0)
+    normal: tuple = (0.0, 0.0, 1.0)
+    gravity: tuple = (0.0, 0.0, 0.0)
+    actuation: str = "tendon"
+    tendon_offset: float = 0.8
+    inertia: str = "lumped"
+    name: str = "arm"
+
+    def check(self):
+        for f in ("length", "base_radius", "tip_radius", "E", "rho", "shear_coefficient"):
+            v = getattr(self, f)
+            if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
+                raise InputError(f"soft_arm.{f} must be a positive finite number, got {v!r}")
+        if not (isinstance(self.elements, (int, np.integer)) and self.elements >= 1):
+            raise InputError(f"soft_arm.elements must be an integer >= 1, got {self.elements!r}")
+        if not (-1.0 < self.poisson <= 0.5):
+            raise InputError(f"soft_arm.poisson must lie in (-1, 0.5], got {self.poisson!r}")
+        if self.actuation not in ACTUATIONS:
+            raise InputError(f"soft_arm.actuation must be one of {ACTUATIONS}, got {self.actuation!r}")
+        if not (0.0 < self.tendon_offset < 1.0):
+            raise InputError(f"soft_arm.tendon_offset must lie in (0, 1) (inside the section), "
+                             f"got {self.tendon_offset!r}")
+
+
+@dataclass
+class SoftArmHandles:
+    """What soft_arm built: the beam (nodes base..tip), the clamp joint, the tendons (T1's handles, in the order
+    of TENDON_ANGLES) and the per-element and per-node radii [m]."""
+
+    beam: Beam
+    tip_node: int
+    clamp: int
+    tendons: list = field(default_factory=list)
+    element_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    node_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tendon_angles: tuple = TENDON_ANGLES
+
+
+def rod_section(radius: float, spec: SoftArmSpec) -> Section:
+    """The solid circular section PyElastica's CosseratRod uses: K = diag(EA, a G A, a G A, G J, E I, E I),
+    M_cs = rho diag(A, A, A, J, I, I), I = pi r^4 / 4, J = 2 I, a = spec.shear_coefficient."""
+    a = math.pi * radius**2
+    i = a * a / (4 * math.pi)
+    g = spec.E / (2 * (1 + spec.poisson))
+    k = np.diag([spec.E * a, spec.shear_coefficient * g * a, spec.shear_coefficient * g * a, g * 2 * i,
+                 spec.E * i, spec.E * i])
+    m = spec.rho * np.diag([a, a, a, 2 * i, i, i])
+    return Section.user(k, m)
+
+
+def arm_radii(spec: SoftArmSpec):
+    """(element radii, node radii) [m]: elements as PyElastica (linspace over elements), nodes linear in s."""
+    ne = spec.elements
+    return (np.linspace(spec.base_radius, spec.tip_radius, ne),
+            np.linspace(spec.base_radius, spec.tip_radius, ne + 1))
+
+
+def arm_poses(spec: SoftArmSpec) -> list:
+    d = np.asarray(spec.direction, dtype=np.float64)
+    if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-12:
+        raise InputError(f"soft_arm.direction must be a non-zero 3-vector, got {spec.direction!r}")
+    rot = beam_frame(d, spec.normal)
+    x = rot[:, 0]
+    return [se3np.make(rot, x * spec.length * k / spec.elements) for k in range(spec.elements + 1)]
+
+
+def _add_tapered_beam(b: SceneBuilder, spec: SoftArmSpec, radii) -> Beam:
+    """One beam of one section, or a chain of one-element beams when the radius varies."""
+    poses = arm_poses(spec)
+    if np.ptp(radii) == 0.0:
+        return b.add_beam_from_poses(poses, rod_section(float(radii[0]), spec), None, name=spec.name)
+    nodes, elems = [], []
+    for e in range(spec.elements):
+        part = b.add_beam_from_poses(poses[e : e + 2], rod_section(float(radii[e]), spec), None,
+                                     start_node=nodes[-1] if nodes else None, name=f"{spec.name}.{e}")
+        nodes.extend(part.nodes if not nodes else part.nodes[1:])
+        elems.extend(part.elements)
+    return Beam(nodes, elems, spec.name)
+
+
+def tendon_offsets(node_radius: np.ndarray, fraction: float, angle: float) -> np.ndarray:
+    """Eyelet offsets (y, z) in each node's section frame [m], (nn, 2): at `fraction` of the local radius."""
+    r = fraction * np.asarray(node_radius, dtype=np.float64)
+    return np.column_stack([r * math.cos(angle), r * math.sin(angle)])
+
+
+def _add_tendons(b: SceneBuilder, beam: Beam, spec: SoftArmSpec, node_radius) -> list:
+    if not hasattr(b, "add_tendon"):
+        raise InputError("soft_arm.actuation = 'tendon' needs tendons in SceneBuilder (add_tendon)")
+    return [b.add_tendon(beam, offsets=[tuple(o) for o in tendon_offsets(node_radius, spec.tendon_offset, ang)],
+                         end=beam.last) for ang in TENDON_ANGLES]
+
+
+def soft_arm(spec: SoftArmSpec | None = None, **kw) -> tuple[SceneBuilder, SoftArmHandles]:
+    """Builder of the soft arm: beam from the origin along spec.direction, base node clamped to the ground by a
+    rigid joint; actuation "tendon" (four tendons at 90 degrees ending at the tip), "curvature" (rest-curvature
+    inputs on every element) or "none"."""
+    spec = spec or SoftArmSpec(**kw)
+    spec.check()
+    b = SceneBuilder(gravity=spec.gravity, inertia=spec.inertia)
+    r_elem, r_node = arm_radii(spec)
+    beam = _add_tapered_beam(b, spec, r_elem)
+    clamp = b.add_joint("rigid", None, beam.first, name="clamp")
+    tendons = []
+    if spec.actuation == "tendon":
+        tendons = _add_tendons(b, beam, spec, r_node)
+    elif spec.actuation == "curvature":
+        _add_curvature(b, beam)
+    return b, SoftArmHandles(beam, beam.last, clamp, tendons, r_elem, r_node)
+
+
+def _add_curvature(b: SceneBuilder, beam: Beam):
+    if not hasattr(b, "add_rest_strain"):
+        raise InputError("soft_arm.actuation = 'curvature' needs rest-strain actuation in SceneBuilder")
+    b.add_rest_strain(beam, components=("bend2", "bend3"))
+
+
+def arm_mass(spec: SoftArmSpec) -> float:
+    """Total mass [kg] of the discretized arm (sum over elements of rho A_e L_e)."""
+    r_elem, _ = arm_radii(spec)
+    return float(spec.rho * math.pi * np.sum(r_elem**2) * spec.length / spec.elements)
+
+
+def tip_position(state, handles: SoftArmHandles) -> np.ndarray:
+    """Tip of the arm (last node) in the inertial frame [m], (B, 3)."""
+    return state.pose.numpy()[:, handles.tip_node, :3, 3].copy()

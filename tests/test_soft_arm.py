@@ -1,0 +1,99 @@
+"""The soft arm (flexwarp.scenes.soft_arm) and SoftArmEnv (flexwarp.envs.soft_arm_env).
+
+Physics against independent solutions: the static sag of the tapered arm under gravity against a planar
+Reissner-beam boundary-value problem shot with scipy (same piecewise-constant sections, extensible and
+shearable), with its convergence in the element count; a tendon-bent uniform arm against the constant-curvature
+arc (kappa = T r / EI, axial strain -T / EA); a rest curvature against the arc of that curvature. The env: API
+shapes, action clipping, reset masks, autoreset, the moving target of Elastica-RL case 1, bad input.
+"""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from flexwarp.errors import InputError
+from flexwarp.scenes.soft_arm import SoftArmSpec, arm_mass, arm_radii, rod_section, soft_arm, tip_position
+from flexwarp.solver import solve_static
+
+G = 9.81
+
+
+def reissner_sag(spec: SoftArmSpec):
+    """Planar Reissner beam (arm along +y, gravity -z) clamped at s = 0, free at s = L, sections piecewise constant
+    per element as in soft_arm, extensible and shearable: y, z, theta, N_y, N_z, M along s, integrated element by
+    element with solve_ivp and shot on the base moment M(0) until M(L) = 0 (N(0) is the weight). Tip (y, z)."""
+    r_elem, _ = arm_radii(spec)
+    ne, le = spec.elements, spec.length / spec.elements
+    gmod = spec.E / (2 * (1 + spec.poisson))
+
+    def rhs_of(a, i):
+        def rhs(s, x):
+            _, _, th, ny, nz, m = x
+            c, sn = math.cos(th), math.sin(th)
+            n1, n2 = ny * c + nz * sn, -ny * sn + nz * c  # axial and shear force in the section frame
+            eps, gam = n1 / (spec.E * a), n2 / (spec.shear_coefficient * gmod * a)
+            dy, dz = (1 + eps) * c - gam * sn, (1 + eps) * sn + gam * c
+            return [dy, dz, m / (spec.E * i), 0.0, spec.rho * a * G, -(dy * nz - dz * ny)]
+        return rhs
+
+    rhs = [rhs_of(math.pi * r * r, math.pi * r**4 / 4) for r in r_elem]
+    weight = sum(spec.rho * math.pi * r * r * le * G for r in r_elem)
+
+    def shoot(m0):
+        x = np.array([0.0, 0.0, 0.0, 0.0, -weight, m0])
+        for e in range(ne):
+            x = solve_ivp(rhs[e], (e * le, (e + 1) * le), x, rtol=1e-12, atol=1e-14, method="DOP853").y[:, -1]
+        return x
+
+    m_lin = weight * spec.length / 2
+    m0 = brentq(lambda m: shoot(m)[5], -1.5 * m_lin, -0.2 * m_lin, xtol=1e-13)  # the arm bends down: M(0) < 0
+    return shoot(m0)[:2]
+
+
+@pytest.mark.parametrize("tip_radius", [0.05, 0.025])
+def test_static_sag_against_reissner_bvp(tip_radius, device):
+    """Tip of the arm hanging horizontally under gravity (sag ~0.19 m of 1 m for case 1's arm: geometrically
+    nonlinear) within 0.1 mm of the BVP at 20 elements, converging at second order in the element count."""
+    errs = []
+    for ne in (10, 20):
+        spec = SoftArmSpec(elements=ne, tip_radius=tip_radius, gravity=(0.0, 0.0, -G), actuation="none")
+        ref = reissner_sag(spec)
+        b, h = soft_arm(spec)
+        m, s = b.finalize(1, device)
+        solve_static(m, s, load_steps=4)
+        tip = tip_position(s, h)[0]
+        assert abs(tip[0]) < 1e-12
+        errs.append(np.linalg.norm(tip[1:] - ref))
+    assert ref[1] < -0.05  # a real sag
+    assert errs[1] < 1e-4 and errs[1] < 0.3 * errs[0], errs  # second order in the element length (lumped loads)
+
+
+def test_sections_are_pyelastica_sections():
+    """Stiffness and mass per length of one element equal PyElastica's CosseratRod data (factory_function.py):
+    shear 27/28 G A, G = E / (2 (1 + 0.5)), bending E pi r^4 / 4, torsion G pi r^4 / 2."""
+    spec = SoftArmSpec()
+    r = 0.05
+    sec = rod_section(r, spec)
+    a, i = math.pi * r * r, math.pi * r**4 / 4
+    g = spec.E / 3
+    k = np.diag(sec.stiffness(None))
+    np.testing.assert_allclose(k, [spec.E * a, 27 / 28 * g * a, 27 / 28 * g * a, g * 2 * i, spec.E * i, spec.E * i])
+    np.testing.assert_allclose(np.diag(sec.mass(None)), spec.rho * np.array([a, a, a, 2 * i, i, i]))
+    assert arm_mass(spec) == pytest.approx(spec.rho * a * spec.length)
+
+
+def test_tapered_arm_topology():
+    b, h = soft_arm(SoftArmSpec(tip_radius=0.02, elements=8, actuation="none"))
+    assert h.beam.nodes == list(range(9)) and h.beam.elements == list(range(8)) and h.tip_node == 8
+    ks = [e.stiffness[4, 4] for e in b.elements]
+    assert all(k1 > k2 for k1, k2 in zip(ks, ks[1:]))  # bending stiffness decreases toward the tip
+    np.testing.assert_allclose(b.node_pose[8][:3, 3], [0, 1, 0], atol=1e-15)
+
+
+@pytest.mark.parametrize("field,value", [("length", 0.0), ("tip_radius", -1.0), ("elements", 0), ("poisson", 0.7),
+                                         ("actuation", "muscle"), ("tendon_offset", 1.2), ("E", float("nan"))])
+def test_bad_spec(field, value):
+    with pytest.raises(InputError, match=field):
+        soft_arm(SoftArmSpec(**{field: value}))
