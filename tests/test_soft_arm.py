@@ -13,6 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from flexwarp.actuation import set_strain_input, set_tendon_tension
 from flexwarp.errors import InputError
 from flexwarp.scenes.soft_arm import SoftArmSpec, arm_mass, arm_radii, rod_section, soft_arm, tip_position
 from flexwarp.solver import solve_static
@@ -97,3 +98,46 @@ def test_tapered_arm_topology():
 def test_bad_spec(field, value):
     with pytest.raises(InputError, match=field):
         soft_arm(SoftArmSpec(**{field: value}))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# actuation of the scene: tendons and rest curvature against the constant-curvature arc
+def _arc_tip(phi, arc_length, side):
+    """Tip of a planar arc from the origin along +y, turning by phi toward the unit vector `side`."""
+    r = arc_length / phi
+    return np.array([0.0, math.sin(phi) * r, 0.0]) + (1 - math.cos(phi)) * r * np.asarray(side, float)
+
+
+@pytest.mark.parametrize("which", [0, 1, 2, 3])
+def test_tendon_bends_the_arm_into_the_arc(which, device):
+    """One of the four tendons at tension T in the weightless uniform arm: bending strain T r / EI and axial strain
+    -T / EA, so a circular arc turning by T r L / EI of length L (1 - T / EA) toward the tendon's side (local y,
+    z, -y, -z = world -x, +z, +x, -z), exact at any element count (here 5); tip within 1e-9 m."""
+    spec = SoftArmSpec(elements=5)
+    b, h = soft_arm(spec)
+    m, s = b.finalize(1, device)
+    tension = 1200.0
+    t = np.zeros(4)
+    t[which] = tension
+    set_tendon_tension(m, s, t)
+    solve_static(m, s, load_steps=4)
+    a = math.pi * spec.base_radius**2
+    ei, ea, r = spec.E * a * a / (4 * math.pi), spec.E * a, spec.tendon_offset * spec.base_radius
+    side = [(-1, 0, 0), (0, 0, 1), (1, 0, 0), (0, 0, -1)][which]
+    expected = _arc_tip(tension * r * spec.length / ei, spec.length * (1 - tension / ea), side)
+    np.testing.assert_allclose(tip_position(s, h)[0], expected, atol=1e-9)
+
+
+def test_rest_curvature_segments_give_the_arc(device):
+    """Equal rest curvatures kappa_z = k0 on both segments (kappa_y = 0): an arc of curvature k0 toward local y
+    (world -x); kappa_y = k0 alone: toward local -z (world -z). Exact (1e-12 m)."""
+    spec = SoftArmSpec(elements=6, actuation="curvature", segments=2)
+    b, h = soft_arm(spec)
+    assert [c.elements for c in h.curvature] == [(0, 1, 2), (3, 4, 5)]
+    m, s = b.finalize(2, device)
+    k0 = 1.2
+    set_strain_input(m, s, [[0.0, k0, 0.0, k0], [k0, 0.0, k0, 0.0]])
+    solve_static(m, s, load_steps=2)
+    tips = tip_position(s, h)
+    np.testing.assert_allclose(tips[0], _arc_tip(k0, 1.0, (-1, 0, 0)), atol=1e-12)
+    np.testing.assert_allclose(tips[1], _arc_tip(k0, 1.0, (0, 0, -1)), atol=1e-12)

@@ -28,7 +28,8 @@ TENDON_ANGLES = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)  # about the arm ax
 @dataclass
 class SoftArmSpec:
     """Soft arm data [SI]. poisson sets G = E / (2 (1 + poisson)) (0.5 allowed: the arm is a rod model, not a
-    3D solid); tendon_offset: eyelet distance from the axis as a fraction of the local radius."""
+    3D solid); tendon_offset: eyelet distance from the axis as a fraction of the local radius; segments: groups of
+    consecutive elements that share one pair of curvature inputs (actuation "curvature")."""
 
     length: float = 1.0
     base_radius: float = 0.05
@@ -43,6 +44,7 @@ class SoftArmSpec:
     gravity: tuple = (0.0, 0.0, 0.0)
     actuation: str = "tendon"
     tendon_offset: float = 0.8
+    segments: int = 4
     inertia: str = "lumped"
     name: str = "arm"
 
@@ -53,6 +55,9 @@ class SoftArmSpec:
                 raise InputError(f"soft_arm.{f} must be a positive finite number, got {v!r}")
         if not (isinstance(self.elements, (int, np.integer)) and self.elements >= 1):
             raise InputError(f"soft_arm.elements must be an integer >= 1, got {self.elements!r}")
+        if not (isinstance(self.segments, (int, np.integer)) and 1 <= self.segments <= self.elements):
+            raise InputError(f"soft_arm.segments must be an integer in 1..elements ({self.elements}), "
+                             f"got {self.segments!r}")
         if not (-1.0 < self.poisson <= 0.5):
             raise InputError(f"soft_arm.poisson must lie in (-1, 0.5], got {self.poisson!r}")
         if self.actuation not in ACTUATIONS:
@@ -64,13 +69,15 @@ class SoftArmSpec:
 
 @dataclass
 class SoftArmHandles:
-    """What soft_arm built: the beam (nodes base..tip), the clamp joint, the tendons (T1's handles, in the order
-    of TENDON_ANGLES) and the per-element and per-node radii [m]."""
+    """What soft_arm built: the beam (nodes base..tip), the clamp joint, the tendons (TendonHandles, in the order
+    of TENDON_ANGLES), the curvature inputs (one RestStrainHandle per segment: kappa_y, kappa_z) and the
+    per-element and per-node radii [m]."""
 
     beam: Beam
     tip_node: int
     clamp: int
     tendons: list = field(default_factory=list)
+    curvature: list = field(default_factory=list)
     element_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
     node_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
     tendon_angles: tuple = TENDON_ANGLES
@@ -125,34 +132,34 @@ def tendon_offsets(node_radius: np.ndarray, fraction: float, angle: float) -> np
 
 
 def _add_tendons(b: SceneBuilder, beam: Beam, spec: SoftArmSpec, node_radius) -> list:
-    if not hasattr(b, "add_tendon"):
-        raise InputError("soft_arm.actuation = 'tendon' needs tendons in SceneBuilder (add_tendon)")
     return [b.add_tendon(beam, offsets=[tuple(o) for o in tendon_offsets(node_radius, spec.tendon_offset, ang)],
-                         end=beam.last) for ang in TENDON_ANGLES]
+                         end=beam.last, name=f"tendon{round(math.degrees(ang))}") for ang in TENDON_ANGLES]
+
+
+def segment_elements(spec: SoftArmSpec) -> list:
+    """Element numbers of each curvature segment (consecutive, as equal as possible)."""
+    cuts = np.round(np.linspace(0, spec.elements, spec.segments + 1)).astype(int)
+    return [list(range(cuts[k], cuts[k + 1])) for k in range(spec.segments)]
+
+
+def _add_curvature(b: SceneBuilder, beam: Beam, spec: SoftArmSpec) -> list:
+    return [b.add_rest_strain(beam, components=("kappa_y", "kappa_z"), elements=els, name=f"segment{k}")
+            for k, els in enumerate(segment_elements(spec))]
 
 
 def soft_arm(spec: SoftArmSpec | None = None, **kw) -> tuple[SceneBuilder, SoftArmHandles]:
     """Builder of the soft arm: beam from the origin along spec.direction, base node clamped to the ground by a
-    rigid joint; actuation "tendon" (four tendons at 90 degrees ending at the tip), "curvature" (rest-curvature
-    inputs on every element) or "none"."""
+    rigid joint; actuation "tendon" (four tendons at 90 degrees ending at the tip, State.tendon_tension),
+    "curvature" (two rest curvatures per segment, State.strain_input) or "none"."""
     spec = spec or SoftArmSpec(**kw)
     spec.check()
     b = SceneBuilder(gravity=spec.gravity, inertia=spec.inertia)
     r_elem, r_node = arm_radii(spec)
     beam = _add_tapered_beam(b, spec, r_elem)
     clamp = b.add_joint("rigid", None, beam.first, name="clamp")
-    tendons = []
-    if spec.actuation == "tendon":
-        tendons = _add_tendons(b, beam, spec, r_node)
-    elif spec.actuation == "curvature":
-        _add_curvature(b, beam)
-    return b, SoftArmHandles(beam, beam.last, clamp, tendons, r_elem, r_node)
-
-
-def _add_curvature(b: SceneBuilder, beam: Beam):
-    if not hasattr(b, "add_rest_strain"):
-        raise InputError("soft_arm.actuation = 'curvature' needs rest-strain actuation in SceneBuilder")
-    b.add_rest_strain(beam, components=("bend2", "bend3"))
+    tendons = _add_tendons(b, beam, spec, r_node) if spec.actuation == "tendon" else []
+    curvature = _add_curvature(b, beam, spec) if spec.actuation == "curvature" else []
+    return b, SoftArmHandles(beam, beam.last, clamp, tendons, curvature, r_elem, r_node)
 
 
 def arm_mass(spec: SoftArmSpec) -> float:
