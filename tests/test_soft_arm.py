@@ -141,3 +141,105 @@ def test_rest_curvature_segments_give_the_arc(device):
     tips = tip_position(s, h)
     np.testing.assert_allclose(tips[0], _arc_tip(k0, 1.0, (-1, 0, 0)), atol=1e-12)
     np.testing.assert_allclose(tips[1], _arc_tip(k0, 1.0, (0, 0, -1)), atol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# SoftArmEnv
+torch = pytest.importorskip("torch")
+gymnasium = pytest.importorskip("gymnasium")
+
+
+def _env(n=3, **kw):
+    from flexwarp.envs import SoftArmEnv
+
+    kw.setdefault("spec", {"elements": 6})
+    return SoftArmEnv(n, seed=0, **kw)
+
+
+def test_env_api_and_clipping(device):
+    env = _env(3, device=device)
+    assert isinstance(env, gymnasium.vector.VectorEnv)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == (3, env.obs_dim) == (3, 3 * 7 + 9) and env.action_space.shape == (3, 4)
+    assert env.single_observation_space.contains(obs[0].cpu().numpy())
+    a = torch.tensor([[-5.0, 100.0, 1e6, float("nan")]] * 3, dtype=torch.float64)
+    obs, rew, term, trunc, info = env.step(a)
+    np.testing.assert_allclose(env.applied_action.cpu().numpy(), [[0.0, 100.0, 1875.0, 0.0]] * 3)
+    assert rew.shape == term.shape == trunc.shape == (3,) and not bool(trunc.any())
+    d = torch.linalg.vector_norm(env.tip - env.target.position, dim=1)
+    expected = -d * d + 0.5 * (d <= 0.1) + 1.5 * (d <= 0.05)  # case 1's reward
+    np.testing.assert_allclose(rew.cpu().numpy(), expected.cpu().numpy(), rtol=1e-6)
+    np.testing.assert_allclose(obs[:, -9:-6].cpu().numpy(), env.tip_velocity.cpu().numpy(), rtol=1e-5, atol=1e-7)
+    with pytest.raises(InputError, match="shape"):
+        env.step(torch.zeros((3, 3)))
+
+
+def test_env_tendon_moves_tip_to_its_side(device):
+    """A tension on tendon 0 (local +y = world -x) accelerates the tip toward -x; the arm starts straight."""
+    env = _env(2, device=device)
+    env.reset(seed=0)
+    np.testing.assert_allclose(env.tip.cpu().numpy(), [[0, 1, 0]] * 2, atol=1e-14)
+    for _ in range(5):
+        env.step(torch.tensor([[800.0, 0, 0, 0], [0, 0, 0, 800.0]], dtype=torch.float64))
+    tip = env.tip.cpu().numpy()
+    assert tip[0, 0] < -0.01 and abs(tip[0, 2]) < 1e-9 and tip[1, 2] < -0.01 and abs(tip[1, 0]) < 1e-9
+
+
+def test_env_reset_mask_and_autoreset(device):
+    env = _env(3, device=device, actuation="curvature", segments=2, episode_time=0.03)  # 3 env steps of 0.01 s
+    assert env.max_episode_steps == 3 and env.action_space.shape == (3, 4)
+    env.reset(seed=1)
+    act = torch.full((3, 4), 1.0, dtype=torch.float64)
+    env.step(act)
+    tips, targets = env.tip.clone(), env.target.position.clone()
+    env.reset(options={"env_ids": [1]})
+    assert torch.equal(env.tip[[0, 2]], tips[[0, 2]]) and torch.equal(env.target.position[[0, 2]], targets[[0, 2]])
+    np.testing.assert_allclose(env.tip[1].cpu().numpy(), [0, 1, 0], atol=1e-14)
+    assert not torch.equal(env.target.position[1], targets[1])
+    with pytest.raises(InputError, match="env_ids"):
+        env.reset(options={"env_ids": [5]})
+    env.step(act)
+    _, _, term, trunc, info = env.step(act)  # instances 0, 2 reach 3 steps; instance 1 has 2
+    assert trunc.tolist() == [True, False, True] and not bool(term.any())
+    assert info["_final_obs"].tolist() == [True, False, True] and info["episode"]["l"][[0, 2]].tolist() == [3, 3]
+    np.testing.assert_allclose(env.tip[[0, 2]].cpu().numpy(), [[0, 1, 0]] * 2, atol=1e-14)  # reset rows are straight
+
+
+def test_moving_target_of_case1():
+    """Speed stays 0.5 m/s, the sphere stays in the box (its centre within radius + one step of the walls),
+    directions change at every interval."""
+    from flexwarp.envs.moving_target import MovingTarget
+
+    gen = torch.Generator().manual_seed(0)
+    tg = MovingTarget(64, (-0.6, 0.6, 0.3, 0.9, -0.6, 0.6), 0.5, 0.7, 0.05, "cpu", gen)
+    tg.reset(torch.arange(64))
+    lo, hi = torch.tensor([-0.6, 0.3, -0.6], dtype=torch.float64), torch.tensor([0.6, 0.9, 0.6], dtype=torch.float64)
+    v_before = tg.velocity.clone()
+    for k in range(300):
+        tg.advance(0.01)
+        assert torch.allclose(torch.linalg.vector_norm(tg.velocity, dim=1), torch.full((64,), 0.5, dtype=torch.float64))
+        assert bool((tg.position >= lo - 0.005 - 1e-12).all() and (tg.position <= hi + 0.005 + 1e-12).all())
+        if k == 68:  # 0.69 s: no new direction yet, only reflections (components keep their magnitude)
+            assert torch.allclose(tg.velocity.abs(), v_before.abs())
+    assert not torch.allclose(tg.velocity.abs(), v_before.abs())
+
+
+def test_env_with_gravity_starts_in_static_sag(device):
+    """With gravity the episodes start at the static equilibrium: tip at the Reissner-BVP sag (0.1 mm)."""
+    spec = {"elements": 10, "gravity": (0.0, 0.0, -G)}
+    env = _env(2, device=device, spec=spec)
+    env.reset(seed=0)
+    ref = reissner_sag(SoftArmSpec(**spec, actuation="none"))
+    np.testing.assert_allclose(env.tip[:, 1:].cpu().numpy(), [ref, ref], atol=1e-4)
+
+
+@pytest.mark.parametrize("kw,field", [({"actuation": "muscle"}, "actuation"), ({"max_tension": -1.0}, "max_tension"),
+                                      ({"target_box": (0, 0, 0, 1, 0, 1)}, "target_box"),
+                                      ({"spec": {"colour": 1}}, "spec"), ({"segments": 9}, "segments"),
+                                      ({"target_speed": -1.0}, "target_speed"), ({"dt": 0.0}, "dt")])
+def test_env_bad_input(kw, field):
+    from flexwarp.envs import SoftArmEnv
+
+    kw = {"spec": {"elements": 6}, **kw}
+    with pytest.raises(InputError, match=field):
+        SoftArmEnv(2, **kw)

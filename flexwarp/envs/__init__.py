@@ -8,6 +8,8 @@
   rewards.py          default and user rewards
   failures.py         failure codes (FAILURE_NAMES)
   settle.py           episodes that start in static equilibrium under gravity
+  soft_arm_env.py     SoftArmEnv: 3D tracking with the soft arm (Elastica-RL case 1), tendon or curvature actuation
+  moving_target.py    the moving target of that task
 
 Needs the torch extra (torch and gymnasium).
 """
@@ -23,7 +25,9 @@ from flexwarp.envs.failures import FAILURE_BOUND, FAILURE_NAMES, FAILURE_NONFINI
 from flexwarp.envs.manipulator_env import ManipulatorEnv
 from flexwarp.envs.observation import OBS_PARTS
 from flexwarp.envs.scene import ManipulatorScene
+from flexwarp.envs.soft_arm_env import SoftArmEnv  # issue 13
 from flexwarp.envs.two_link_env import TwoLinkEnv, two_link_scene
 
 __all__ = ["CONTROL_MODES", "FAILURE_BOUND", "FAILURE_NAMES", "FAILURE_NONFINITE", "OBS_PARTS", "ManipulatorEnv",
            "ManipulatorScene", "TwoLinkEnv", "two_link_scene"]
+__all__ += ["SoftArmEnv"]  # issue 13
