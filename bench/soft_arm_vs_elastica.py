@@ -13,8 +13,8 @@ Measured on --elastica-device (this CPU): (1) the largest stable step of each co
 (2) for each code the cheapest (elements, dt) whose tip stays within --tol (1 mm) of a converged reference over
 the whole run (sampled every 0.01 s for --t-end s) and its wall time per simulated second, one instance;
 reference: flexwarp at 80 elements, dt = 2.5e-4 s; (3) the tip difference between the two codes at converged
-settings (flexwarp reference vs PyElastica at 160 elements, dt = 2.5e-5 s). Then on --device: flexwarp's step
-throughput at batch 1..16384 and SoftArmEnv's (tendon actuation needs flexwarp's tendons).
+settings (flexwarp reference vs PyElastica at 320 elements, and vs PyElastica extrapolated in 1/n). Then on
+--device: flexwarp's step throughput at batch 1..16384 and SoftArmEnv's.
 
     python bench/soft_arm_vs_elastica.py --out bench/out            # CPU: all parts; writes the markdown table
     python bench/soft_arm_vs_elastica.py --device cuda:0 --skip-peer --out bench/out   # GPU throughput only
@@ -136,8 +136,8 @@ def compare(a, drive, lines):
     pe_runs = []
     if pe.available():
         pe.warm_up(arm_spec(20, drive), drive)
-        for n, dts in ((20, (2e-4, 1e-4)), (40, (1e-4, 5e-5)), (80, (5e-5, 2.5e-5)), (160, (2.5e-5,))):
-            for dt in dts:
+        for n in a.pe_elements:
+            for dt in ((2e-4 * 20 / n, 1e-4 * 20 / n) if n <= 80 else (2e-4 * 20 / n,)):
                 tips, wall, ok = pe.run(arm_spec(n, drive), drive, dt, SAMPLE, t_end)
                 pe_runs.append(dict(code="PyElastica", n=n, dt=dt, ok=ok, err=tip_error(tips, ref) if ok else math.nan,
                                     wall=wall / t_end, tips=tips))
@@ -145,10 +145,12 @@ def compare(a, drive, lines):
                                  (1e-4, 2e-4, 3e-4, 4e-4, 5e-4, 6e-4, 8e-4, 1e-3, 2e-3))
         lines.append(f"PyElastica largest stable step (20 elements, {min(t_end, 0.5):g} s): {stab[0]:g} s "
                      f"(first unstable candidate: {stab[1]:g})")
-        fine = pe_runs[-1]["tips"]
-        lines.append(f"tip difference between the codes at converged settings (flexwarp 80 el. dt 2.5e-4 s, "
-                     f"PyElastica 160 el. dt 2.5e-5 s): max over the run {tip_error(fine, ref) * 1e3:.3f} mm, "
-                     f"at t = {t_end:g} s {np.linalg.norm(fine[-1] - ref[-1]) * 1e3:.3f} mm")
+        fine, half = pe_runs[-1], pe_runs[-2]
+        extrap = fine["tips"] + (fine["tips"] - half["tips"]) / 3  # Richardson, PyElastica's second order in 1/n
+        lines.append(f"tip difference between the codes at converged settings: flexwarp 80 el. dt 2.5e-4 s against "
+                     f"PyElastica {fine['n']} el. dt {fine['dt']:g} s: max over the run {fine['err'] * 1e3:.3f} mm; "
+                     f"against PyElastica extrapolated from {half['n']} and {fine['n']} elements (Richardson, order 2):"
+                     f" {tip_error(extrap, ref) * 1e3:.3f} mm")
     else:
         lines.append("PyElastica: not installed (pip install 'flexwarp[bench]'); its part is skipped")
     lines += ["", "| code | elements | dt [s] | max tip error [mm] | wall per simulated s [s] |",
@@ -179,7 +181,9 @@ def throughput(a, drive, lines):
         if time.perf_counter() - t_start > a.time_budget:
             lines.append(f"| {b} | (time budget spent) | | |")
             continue
-        model, state, sim, _, _ = fw_build(20, drive, b, a.device, a.dt, 0.9)
+        model, state, sim, _, rest = fw_build(20, drive, b, a.device, a.dt, 0.9)
+        if rest is not None:  # the arm moves during the timed steps: its rest curvature steps to k0 at t = 0
+            state.strain_input.fill_(drive["k0"])
         sim.initialize(state)
         for _ in range(2):
             sim.step(state)
@@ -202,9 +206,9 @@ def env_throughput(a, lines):
     except ImportError as exc:
         lines.append(f"SoftArmEnv: skipped ({exc})")
         return
-    lines += ["", f"SoftArmEnv ({a.env_actuation}) on {device_name(a.device)}: dt 0.01 s, 2 substeps, random actions, "
-              f"{a.steps} timed env steps", "", "| batch | env steps/s (all instances) | simulated s per wall s |",
-              "|---|---|---|"]
+    lines += ["", f"SoftArmEnv ({a.env_actuation}) on {device_name(a.device)}: its defaults (dt 0.005 s, 2 substeps "
+              f"per env step), random actions, {a.steps} timed env steps", "",
+              "| batch | env steps/s (all instances) | simulated s per wall s |", "|---|---|---|"]
     for b in a.env_batches:
         try:
             env = SoftArmEnv(b, actuation=a.env_actuation, device=a.device, seed=0)
@@ -237,6 +241,8 @@ def main(argv=None):
     p.add_argument("--steps", type=int, default=20, help="timed steps per throughput case")
     p.add_argument("--batches", default="1,16,256,512,1024,4096,16384")
     p.add_argument("--env-batches", default="1,16,256,512,1024")
+    p.add_argument("--pe-elements", default="20,40,80,160,320",
+                   help="PyElastica grid: elements (dt 2e-4 20/n s, and half that up to 80 elements)")
     p.add_argument("--env-actuation", choices=("tendon", "curvature"), default="tendon")
     p.add_argument("--time-budget", type=float, default=600.0, help="stop starting throughput cases after [s]")
     p.add_argument("--skip-peer", action="store_true", help="throughput only (no CPU comparison)")
@@ -246,8 +252,9 @@ def main(argv=None):
     a = p.parse_args(argv)
     a.batches = [int(x) for x in a.batches.split(",")]
     a.env_batches = [int(x) for x in a.env_batches.split(",")]
+    a.pe_elements = [int(x) for x in a.pe_elements.split(",")]
     if a.quick:
-        a.t_end, a.steps, a.batches, a.env_batches = 0.1, 3, [1, 4], [1, 4]
+        a.t_end, a.steps, a.batches, a.env_batches, a.pe_elements = 0.1, 3, [1, 4], [1, 4], [20, 40]
     out_dir = a.out or os.path.join(os.path.dirname(os.path.abspath(__file__)), "out")
     out = os.path.join(out_dir, f"soft_arm_vs_elastica_{a.device.replace(':', '')}.md")
     check_writable(out)
