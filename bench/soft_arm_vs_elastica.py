@@ -13,7 +13,7 @@ Measured on --elastica-device (this CPU): (1) the largest stable step of each co
 (2) for each code the cheapest (elements, dt) whose tip stays within --tol (1 mm) of a converged reference over
 the whole run (sampled every 0.01 s for --t-end s) and its wall time per simulated second, one instance;
 reference: flexwarp at 80 elements, dt = 2.5e-4 s; (3) the tip difference between the two codes at converged
-settings (flexwarp reference vs PyElastica at 320 elements, and vs PyElastica extrapolated in 1/n). Then on
+settings (flexwarp reference vs PyElastica's finest run, and vs PyElastica extrapolated in 1/n). Then on
 --device: flexwarp's step throughput at batch 1..16384 and SoftArmEnv's.
 
     python bench/soft_arm_vs_elastica.py --out bench/out            # CPU: all parts; writes the markdown table
@@ -106,13 +106,52 @@ def fw_largest_stable(drive, t_end, candidates, device):
     return best, bad
 
 
-def tip_error(tips, ref, dt_sample_ref=SAMPLE):
-    m = min(len(tips), len(ref))
-    return float(np.max(np.linalg.norm(tips[:m] - ref[:m], axis=1)))
+def tip_error(tips, ref):
+    """Largest tip distance [m] over the common sample times; `ref` is sampled every SAMPLE, `tips` every
+    len(ref) / len(tips) SAMPLEs (a run with dt > SAMPLE samples every step)."""
+    stride = max(1, int(round(len(ref) / len(tips))))
+    r = ref[stride - 1 :: stride]
+    m = min(len(tips), len(r))
+    return float(np.max(np.linalg.norm(tips[:m] - r[:m], axis=1)))
 
 
 # ---------------------------------------------------------------------------------------------------------------
 # the comparison on the CPU
+def richardson_line(pe_runs, ref):
+    """PyElastica's finest run against the flexwarp reference, and its extrapolation in 1/n with the order observed
+    from its own three finest element counts (no use of flexwarp there)."""
+    by_n = {r["n"]: r for r in pe_runs if r["ok"]}  # the last (smallest) dt of each element count
+    ns = sorted(by_n)
+    fine = by_n[ns[-1]]
+    line = (f"tip difference between the codes at converged settings: flexwarp 80 el. dt 2.5e-4 s against PyElastica "
+            f"{fine['n']} el. dt {fine['dt']:g} s: max over the run {fine['err'] * 1e3:.3f} mm")
+    if len(ns) < 3:
+        return line
+    t1, t2, t3 = (by_n[n]["tips"] for n in ns[-3:])
+    d12, d23 = np.max(np.linalg.norm(t1 - t2, axis=1)), np.max(np.linalg.norm(t2 - t3, axis=1))
+    order = math.log2(d12 / d23)
+    extrap = t3 + (t3 - t2) / (2**order - 1)
+    return line + (f"; PyElastica's observed order in 1/n from {ns[-3]}/{ns[-2]}/{ns[-1]} elements: {order:.2f}; "
+                   f"PyElastica extrapolated to n -> infinity (Richardson) against flexwarp: "
+                   f"{tip_error(extrap, ref) * 1e3:.3f} mm max over the run")
+
+
+def projection_line(pe_runs, tol, best_fw):
+    """Where no PyElastica run of the grid meets tol: the element count and wall time it would need, projected from
+    its two finest runs (error ~ n^-p with the order p they show, wall ~ n^2: dt ~ 1/n and cost per step ~ n)."""
+    by_n = {r["n"]: r for r in pe_runs if r["ok"]}
+    ns = sorted(by_n)
+    if len(ns) < 2:
+        return "PyElastica: too few runs to project its cost at the tolerance"
+    r1, r2 = by_n[ns[-2]], by_n[ns[-1]]
+    p = math.log(r1["err"] / r2["err"]) / math.log(r2["n"] / r1["n"])
+    n_tol = r2["n"] * (r2["err"] / tol) ** (1 / p)
+    wall = r2["wall"] * (n_tol / r2["n"]) ** 2
+    return (f"PyElastica projected (not measured) from {r1['n']}/{r2['n']} elements (error ~ n^-{p:.2f}, wall ~ n^2): "
+            f"{n_tol:.0f} elements and about {wall:.3g} s per simulated s for {tol * 1e3:g} mm, "
+            f"{wall / best_fw['wall']:.0f}x flexwarp's")
+
+
 def cheapest(runs, tol):
     """The run (dict) of least wall time whose error <= tol, or None."""
     good = [r for r in runs if r["ok"] and r["err"] <= tol]
@@ -145,12 +184,7 @@ def compare(a, drive, lines):
                                  (1e-4, 2e-4, 3e-4, 4e-4, 5e-4, 6e-4, 8e-4, 1e-3, 2e-3))
         lines.append(f"PyElastica largest stable step (20 elements, {min(t_end, 0.5):g} s): {stab[0]:g} s "
                      f"(first unstable candidate: {stab[1]:g})")
-        fine, half = pe_runs[-1], pe_runs[-2]
-        extrap = fine["tips"] + (fine["tips"] - half["tips"]) / 3  # Richardson, PyElastica's second order in 1/n
-        lines.append(f"tip difference between the codes at converged settings: flexwarp 80 el. dt 2.5e-4 s against "
-                     f"PyElastica {fine['n']} el. dt {fine['dt']:g} s: max over the run {fine['err'] * 1e3:.3f} mm; "
-                     f"against PyElastica extrapolated from {half['n']} and {fine['n']} elements (Richardson, order 2):"
-                     f" {tip_error(extrap, ref) * 1e3:.3f} mm")
+        lines.append(richardson_line(pe_runs, ref))
     else:
         lines.append("PyElastica: not installed (pip install 'flexwarp[bench]'); its part is skipped")
     lines += ["", "| code | elements | dt [s] | max tip error [mm] | wall per simulated s [s] |",
@@ -162,6 +196,8 @@ def compare(a, drive, lines):
     for name, r in (("flexwarp", best_fw), ("PyElastica", best_pe)):
         lines.append(f"cheapest {name} run within {a.tol * 1e3:g} mm: " + (
             f"{r['n']} elements, dt {r['dt']:g} s, {r['wall']:.4g} s per simulated s" if r else "none in the grid"))
+    if best_fw and not best_pe and pe_runs:
+        lines.append(projection_line(pe_runs, a.tol, best_fw))
     if best_fw and best_pe:
         ratio = best_pe["wall"] / best_fw["wall"]
         lines.append(f"ratio PyElastica / flexwarp wall time at equal accuracy: {ratio:.1f}x (issue 13 goal: >= 100x)")
