@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from flexwarp import se3np
+from flexwarp import contact, se3np
 from flexwarp.drive_law import drive_law
 from flexwarp.errors import InputError
 from flexwarp.kernels.codes import DRIVE_LABELS, INERTIA_LABELS, JOINT_LABELS, DriveKind, JointType
@@ -141,6 +141,7 @@ class Beam:
     nodes: list
     elements: list
     name: str
+    section: Section | None = None  # its cross-section (contact radius, issue 13)
 
     @property
     def first(self):
@@ -209,6 +210,8 @@ class SceneBuilder:
         self.node_names: list[str] = []
         self.elements: list[ElementRecord] = []
         self.joints: list[JointRecord] = []
+        self.obstacles: list = []  # contact (issue 13): flexwarp.contact.ObstacleRecord
+        self.contacts: list = []  # flexwarp.contact.ContactRecord
 
     # ---- nodes and bodies ----
     def add_node(self, pose=None, name=None) -> int:
@@ -313,7 +316,7 @@ class SceneBuilder:
                     self.node_mass[n] += 0.5 * length * mcs
             self.elements.append(ElementRecord(nodes=(a, b), length=length, d0=d0, stiffness=kcs, mass=mcs))
             elems.append(len(self.elements) - 1)
-        return Beam(nodes, elems, name or f"beam{len(self.elements)}")
+        return Beam(nodes, elems, name or f"beam{len(self.elements)}", section)
 
     # ---- joints ----
     def add_joint(self, kind, parent, child, position=None, axis=(0, 0, 1), frame=None, pitch=0.0, drive=None,
@@ -369,6 +372,20 @@ class SceneBuilder:
                                        drive=drives[0].code if drives else DriveKind.PASSIVE, drive_params=dp,
                                        q0=q0, qd0=qd0, name=name or f"joint{len(self.joints)}"))
         return len(self.joints) - 1
+
+    # ---- contact with the world (issue 13; flexwarp.contact, formulation Sec. 13) ----
+    def add_ground(self, point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), name="ground") -> int:
+        """Ground plane through `point` with outward `normal`; returns its obstacle index."""
+        return contact.add_ground(self, point, normal, name)
+
+    def add_obstacle(self, kind, position=(0.0, 0.0, 0.0), rotation=None, size=None, name=None) -> int:
+        """Static obstacle "plane" | "sphere" | "capsule" | "box" with half-size `size`; see flexwarp.contact."""
+        return contact.add_obstacle(self, kind, position, rotation, size, name)
+
+    def add_contact(self, candidate, obstacle, stiffness, **options) -> int:
+        """Declares a contact pair (a Beam or a node/body, an obstacle index); options: damping, friction,
+        slip_velocity, smoothing, on, radius, offset, end_offset, samples, name (flexwarp.contact.add_contact)."""
+        return contact.add_contact(self, candidate, obstacle, stiffness, **options)
 
     def _check_node(self, field_name, node):
         if not (isinstance(node, (int, np.integer)) and 0 <= node < len(self.node_pose)):
@@ -502,6 +519,7 @@ def finalize_batch(builders, device: str = "cpu", batch: int | None = None):
         names=dict(nodes=builders[0].node_names, joints=[j.name for j in builders[0].joints]),
         **arrays,
     )
+    model.contact = contact.build_contact_model(builders, nb, device)  # None without contact pairs (issue 13)
     states = [b.initial_state_arrays() for b in builders]
     if len(states) == 1:
         states = states * nb

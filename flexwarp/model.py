@@ -43,6 +43,7 @@ class Model:
       joint_axes: A (6 x 3, k columns used), (*, nj).
       joint_damping: viscous damping on each passive coordinate [N m s/rad or N s/m], (*, nj) vec3.
       drive_params: (q0, amplitude, duration or rate, phase) per joint coordinate, (*, 3 nj) vec4.
+      contact: obstacles and contact pairs (flexwarp.contact.ContactModel; its arrays documented there), or None.
     """
 
     batch: int
@@ -72,6 +73,7 @@ class Model:
     joint_damping: wp.array
     drive_params: wp.array
     names: dict = field(default_factory=dict)
+    contact: object = None  # flexwarp.contact.ContactModel, or None without contact pairs (issue 13)
 
     @property
     def nq(self) -> int:

@@ -121,3 +121,17 @@ class Section:
             return self.user_mass.copy()
         r = mat.rho
         return np.diag([r * self.A, r * self.A, r * self.A, r * (self.I2 + self.I3), r * self.I2, r * self.I3])
+
+
+# ---- contact (issue 13): the radius a beam's contact sweeps (formulation Sec. 13.5) ----
+def outer_radius(section: Section) -> float | None:
+    """Radius [m] of the smallest circle about the beam axis that holds the section: a circle's or tube's outer
+    radius, half a rectangle's diagonal; None for a user section (give the contact radius explicitly)."""
+    a = section.A
+    if section.kind == "circle":
+        return math.sqrt(a / math.pi)
+    if section.kind == "tube":  # I = A (d_o^2 + d_i^2) / 16, A = pi (d_o^2 - d_i^2) / 4
+        return 0.5 * math.sqrt(0.5 * (16.0 * section.I2 / a + 4.0 * a / math.pi))
+    if section.kind == "rectangle":  # I2 = b h^3 / 12, I3 = h b^3 / 12
+        return 0.5 * math.sqrt(12.0 * (section.I2 + section.I3) / a)
+    return None

@@ -110,3 +110,25 @@ class InertiaMode(IntEnum):
 
 
 INERTIA_LABELS = tuple(m.label for m in InertiaMode)
+
+
+# ---- contact (issue 13) ----
+class ShapeKind(IntEnum):
+    """Static obstacle shapes of contact (formulation Sec. 13.1); sizes follow MuJoCo's half-size convention."""
+
+    PLANE = 0  # origin on the plane, normal = local z
+    SPHERE = 1  # size (radius, -, -)
+    CAPSULE = 2  # size (radius, half length, -), axis = local z
+    BOX = 3  # size (half extents x, y, z)
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+    @classmethod
+    def from_label(cls, label: str) -> "ShapeKind":
+        return cls[label.upper()]
+
+
+SHAPE_LABELS = tuple(s.label for s in ShapeKind)
+"""Obstacle shape names in code order ("plane", "sphere", "capsule", "box")."""

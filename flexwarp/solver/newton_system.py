@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from flexwarp import contact
 from flexwarp.errors import InputError
 from flexwarp.kernels import beam_element, beam_inertia_element, joints, linear_solvers, nodes
 from flexwarp.kernels.lie import mat66d, vec6d
@@ -34,11 +35,15 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
                       inputs=[model.elem_node, model.elem_length, model.elem_mass, g, ws.active, pose, tan, v, vdot,
                               f(res_scale), f(k_scale), f(m_scale), f(c_scale)],
                       outputs=[ws.eres, ws.ediag, ws.offd], device=dev)
+    if model.contact is not None:  # contact (issue 13): line contacts into the element slots
+        contact.assemble_elements(model, ws, pose, tan, v, res_scale, k_scale, c_scale)
     wp.launch(nodes.nodes, dim=(model.n_node, b),
               inputs=[model.node_mass, model.node_load, ws.node_nslot, ws.node_slot, g, ws.active, ws.eres, ws.ediag,
                       pose, tan, v, vdot, state.load_factor,
                       f(res_scale), f(k_scale), f(m_scale), f(c_scale)],
               outputs=[ws.resid, ws.diag], device=dev)
+    if model.contact is not None:  # contact (issue 13): node and body spheres into the node rows
+        contact.assemble_nodes(model, ws, pose, tan, v, res_scale, k_scale, c_scale)
     if model.n_joint:
         wp.launch(joints.joints, dim=(model.n_joint, b),
                   inputs=[model.joint_parent, model.joint_child, model.joint_ncoord, model.joint_coord_adr,
