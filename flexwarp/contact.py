@@ -3,11 +3,11 @@ scene declares, their batched Model arrays, the assembly launches and the contac
 
 A pair is (candidate, obstacle, law). Candidates:
   * a beam, on = "elements" (default): line contact along each element's chord, swept by the radius r (default:
-    the section's outer radius), evaluated at `samples` Gauss points per element; stiffness and damping are then
-    per metre of beam [N/m^2, N s/m^2];
-  * a beam, on = "nodes": a sphere of radius r at every node of the beam [N/m, N s/m];
+    the section's outer radius), evaluated at `samples` Gauss points per element; the stiffness is then per metre
+    of beam [N/m^2];
+  * a beam, on = "nodes": a sphere of radius r at every node of the beam [N/m];
   * a node (a rigid body): a sphere of radius r at a body-frame `offset`, or a capsule from `offset` to
-    `end_offset` as `samples` spheres along its axis (2 = its end spheres) [N/m, N s/m per sphere].
+    `end_offset` as `samples` spheres along its axis (2 = its end spheres) [N/m per sphere].
 Only declared pairs are checked; a model without contacts has `Model.contact = None` (no arrays, no launches).
 """
 from __future__ import annotations
@@ -31,8 +31,8 @@ MAX_SAMPLES = 16
 LAW_FIELDS = (
     Field("stiffness", "float", "N/m or N/m^2", REQUIRED, low=0.0, low_open=True,
           doc="penalty stiffness k: per sphere [N/m]; per metre of beam for element contact [N/m^2]"),
-    Field("damping", "float", "N s/m or N s/m^2", 0.0, low=0.0,
-          doc="damping c, weighted by min(delta/delta_0, 1) so that it vanishes at zero penetration"),
+    Field("damping", "float", "s/m", 0.0, low=0.0,
+          doc="Hunt-Crossley damping c: normal force fn(delta) max(1 + c delta_dot, 0), zero at zero penetration"),
     Field("friction", "float", "-", 0.0, low=0.0, doc="Coulomb friction coefficient mu"),
     Field("slip_velocity", "float", "m/s", 1e-3, low=0.0, low_open=True,
           doc="regularisation velocity v_s of the friction law"),
@@ -215,12 +215,12 @@ class ContactModel:
       cnode_node, cnode_start: nodes with spheres and the CSR start of their spheres, (ncn,), (ncn + 1,) int.
       npoint_node, npoint_obstacle: node and obstacle of each sphere, (npn,) int.
       npoint_offset: sphere centre in the node frame [m], (*, npn) vec3.
-      npoint_param: (r [m], k [N/m], c [N s/m], mu, v_s [m/s], delta_0 [m]) per sphere, (*, npn) vec6.
+      npoint_param: (r [m], k [N/m], c [s/m], mu, v_s [m/s], delta_0 [m]) per sphere, (*, npn) vec6.
       celem_elem, celem_start: elements with line contact and the CSR start of their points, (nce,), (nce + 1,).
       epoint_elem, epoint_obstacle: element and obstacle of each Gauss point, (npe,) int.
       epoint_s: chord coordinate s in (0, 1) of each point, (npe,).
       epoint_weight: quadrature weight w_g L / 2 [m], (*, npe).
-      epoint_param: as npoint_param with k [N/m^2], c [N s/m^2], (*, npe) vec6.
+      epoint_param: as npoint_param with k [N/m^2], (*, npe) vec6.
       names: obstacle and contact names.
     """
 

@@ -1,10 +1,10 @@
 """Penalty contact with static obstacles (formulation Sec. 13): signed distance of a point to a plane, sphere,
-capsule or box (13.1), the C1 penalty normal force with penetration-weighted damping (13.2), regularised Coulomb
+capsule or box (13.1), the C1 penalty normal force with Hunt-Crossley damping (13.2), regularised Coulomb
 friction (13.3), and their tangents (13.4), added to the node rows (node and rigid-body contact spheres) or to the
 element slots (line contact along a beam element's chord, Gauss points).
 
 A contact point is the centre of a sphere of radius r; its force acts at that centre. Point parameters
-`param` = (r [m], k, c, mu [-], v_s [m/s], delta_0 [m]), vec6. Storage and coefficients: see flexwarp.kernels."""
+`param` = (r [m], k, c [s/m], mu [-], v_s [m/s], delta_0 [m]), vec6. Storage and coefficients: see flexwarp.kernels."""
 import warp as wp
 
 from flexwarp.kernels import lie
@@ -90,28 +90,29 @@ def point_force(p: wp.vec3d, pdot: wp.vec3d, kind: int, hw: wp.mat44d, size: wp.
     d0 = param[5]
     fn = k * (delta - HALF * d0)  # (13.2), C1 at delta_0
     dfn = k
-    wgt = ONE
-    dw = ZERO
     if delta < d0:
         fn = HALF * k * delta * delta / d0
         dfn = k * delta / d0
-        wgt = delta / d0
-        dw = ONE / d0
     vn = wp.dot(n, pdot)
-    fnor = fn - c * wgt * vn  # elastic + damping, delta_dot = -n . pdot
+    fac = ONE - c * vn  # Hunt-Crossley dissipation (delta_dot = -n . pdot), no pull: clamped at 0
+    dfac = -c
+    if fac < ZERO:
+        fac = ZERO
+        dfac = ZERO
+    fnor = fn * fac
     vt = pdot - vn * n
     s = wp.sqrt(wp.dot(vt, vt) + vs * vs)
     phi = vt / s
-    f = fnor * n - (mu * fn) * phi  # (13.3)
+    f = fnor * (n - mu * phi)  # (13.3)
     # (13.4): derivatives
     hp = hm * pdot
-    dfnor_dp = -(dfn - c * dw * vn) * n - (c * wgt) * hp
-    jp = wp.outer(n, dfnor_dp) + fnor * hm
-    jv = -(c * wgt) * wp.outer(n, n)
+    dfnor_dp = -(dfn * fac) * n + (fn * dfac) * hp
+    dfnor_dv = (fn * dfac) * n
     dphi = (wp.identity(n=3, dtype=wp.float64) - wp.outer(phi, phi)) / s
     dvt_dp = -(vn * hm + wp.outer(n, hp))
-    jp = jp + (mu * dfn) * wp.outer(phi, n) - (mu * fn) * (dphi * dvt_dp)
-    jv = jv - (mu * fn) * (dphi * (wp.identity(n=3, dtype=wp.float64) - wp.outer(n, n)))
+    proj = wp.identity(n=3, dtype=wp.float64) - wp.outer(n, n)
+    jp = wp.outer(n - mu * phi, dfnor_dp) + fnor * hm - (mu * fnor) * (dphi * dvt_dp)
+    jv = wp.outer(n - mu * phi, dfnor_dv) - (mu * fnor) * (dphi * proj)
     return 1, f, jp, jv
 
 

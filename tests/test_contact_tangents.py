@@ -26,7 +26,7 @@ def contact_scene(with_contact: bool, smoothing: float):
     block = b.add_obstacle("box", (1.02, 0.01, 0.1), se3np.so3_exp(np.array([0.0, 0.1, 0.3])), (0.2, 0.15, 0.12))
     pole = b.add_obstacle("capsule", (-0.5, 0.3, 0.05), se3np.so3_exp(np.array([0.1, 1.6, 0.0])), (0.1, 0.12))
     if with_contact:
-        law = dict(damping=30.0, friction=0.6, slip_velocity=0.05, smoothing=smoothing)
+        law = dict(damping=1.0, friction=0.6, slip_velocity=0.05, smoothing=smoothing)
         b.add_contact(beam, ground, 2e4, **law)  # line contact, r = 0.02
         b.add_contact(beam, dome, 5e3, on="nodes", **law)
         b.add_contact(ball, block, 8e3, radius=0.1, offset=(0.01, -0.02, -0.03), **law)
@@ -91,8 +91,8 @@ def test_contact_tangents_match_finite_differences(smoothing, rng, device):
         vp, vm = v.copy(), v.copy()
         vp[j] += eps
         vm[j] -= eps
-        fd_v[:, j] = (contact_part(pose, vp, (1.0, 0.0, 0.0, 0.0))[0] - contact_part(pose, vm, (1.0, 0.0, 0.0, 0.0))[0]) \
-            / (2 * eps)
+        rp, rm = contact_part(pose, vp, (1.0, 0.0, 0.0, 0.0))[0], contact_part(pose, vm, (1.0, 0.0, 0.0, 0.0))[0]
+        fd_v[:, j] = (rp - rm) / (2 * eps)
     scale_v = np.abs(fd_v).max()
     assert scale_v > 1.0
     np.testing.assert_allclose(mat_c[:, :nq], fd_v, atol=1e-8 * scale_v)
