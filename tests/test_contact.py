@@ -184,3 +184,11 @@ def test_bad_contact_input_is_one_line(call, text):
     with pytest.raises(InputError) as e:
         call(b)
     assert text in str(e.value) and "\n" not in str(e.value)
+
+
+def test_outer_radius_of_the_sections():
+    """The radius a beam's contact sweeps: a circle's and a tube's outer radius, half a rectangle's diagonal."""
+    assert outer_radius(Section.circle(0.03)) == pytest.approx(0.015, rel=1e-14)
+    assert outer_radius(Section.tube(0.05, 0.03)) == pytest.approx(0.025, rel=1e-14)
+    assert outer_radius(Section.rectangle(0.03, 0.04)) == pytest.approx(0.025, rel=1e-14)
+    assert outer_radius(Section.user(np.eye(6), np.eye(6))) is None

@@ -12,6 +12,7 @@ from it) in docs/scene_format.md; in short::
     [[joint]]    name, type, parent ("ground" or a node), child, position, axis, pitch, damping, q_init,
                  qdot_init, drive = {type = ..., ...}
     [[load]]     at, force, moment
+    [ground] / [[obstacle]] / [[contact]]   contact with the world (flexwarp.io.contact_tables)
     [initial]    omega, point, [[initial.velocity]] at, linear, angular
     [record]     frames = ["link2.end", ...], every
     [solver]     dt, t_end, and flexwarp.solver.SolverOptions' fields
@@ -31,7 +32,7 @@ from pathlib import Path
 
 from flexwarp.builder import SceneBuilder
 from flexwarp.errors import InputError
-from flexwarp.io import readers, scene_tables
+from flexwarp.io import contact_tables, readers, scene_tables
 from flexwarp.io.locate import Context, Where
 from flexwarp.io.mechanism_checks import check_attached, check_constraints, check_grounded
 from flexwarp.io.scene_schema import SCENE, TOP_KEYS
@@ -112,6 +113,7 @@ def load_scene(path_or_text, base_dir=None, check=True):
     scene_tables.read_masses(sc)
     scene_tables.read_joints(sc)
     scene_tables.read_loads(sc)
+    contact_tables.read_contacts(sc)  # contact with the world (issue 13)
     scene_tables.read_initial(sc)
     record = scene_tables.read_record(sc)
     solver = scene_tables.read_solver(sc)

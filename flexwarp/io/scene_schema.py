@@ -16,6 +16,7 @@ import re
 import sys
 from pathlib import Path
 
+from flexwarp.io import contact_tables
 from flexwarp.io.common_fields import T_END
 from flexwarp.io.schema import OPTIONAL, REQUIRED, Field, Table
 from flexwarp.kernels.codes import DRIVE_LABELS, INERTIA_LABELS, JOINT_LABELS, JOINT_NCOORD, STATUS_TEXT, DriveKind
@@ -207,6 +208,7 @@ URDF_JOINT = Table("urdf_joints.JOINT", (
 TOP_KEYS = ("scene", "sections", "materials", "body", "beam", "mass", "joint", "load", "initial", "record", "solver",
             "flexible", "urdf_joints")
 """Top-level keys of a scene file, in the order of the docs."""
+TOP_KEYS += contact_tables.TOP_KEYS  # contact with the world (issue 13)
 
 # ---- generated documentation ----
 DOC_TABLES = {
@@ -217,6 +219,7 @@ DOC_TABLES = {
     **{f"drive.{k.label}": t for k, t in DRIVES.items()},
 }
 """Marker key in docs/scene_format.md -> the table generated there."""
+DOC_TABLES.update(contact_tables.DOC_TABLES)  # contact with the world (issue 13)
 
 DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "scene_format.md"
 _BLOCK = re.compile(r"(<!-- generated: ([\w.]+) -->\n)(.*?)(<!-- end generated -->)", re.S)
