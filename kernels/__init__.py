@@ -15,6 +15,7 @@ One file, one job:
   linear_solvers      structured elimination and dense LU of the Newton system
   generalized_alpha   step kernels of the Lie-group generalized-alpha method (Sec. 5.2)
   statics             static Newton update and held coordinates
+  contact             penalty contact with static obstacles, friction, their tangents (Sec. 13)
 
 Every assembly kernel covers the whole batch: dim = (items, batch), so that neighbouring threads are instances.
 The iteration matrix is stored by blocks, batch-last: node diagonal blocks `diag` (nn, B) 6x6, element
