@@ -53,6 +53,7 @@ class Model:
       rest_start: first rest-strain map of each element, (ne + 1,) int ((1,) without rest-strain inputs).
       rest_input, rest_comp: input column (of State.strain_input) and strain component (0..5, flexwarp.actuation.
         STRAIN_COMPONENTS) of each map, (max(nmap, 1),) int.
+      contact: obstacles and contact pairs (flexwarp.contact.ContactModel; its arrays documented there), or None.
     """
 
     batch: int
@@ -93,6 +94,7 @@ class Model:
     rest_start: wp.array | None = None
     rest_input: wp.array | None = None
     rest_comp: wp.array | None = None
+    contact: object = None  # flexwarp.contact.ContactModel, or None without contact pairs (issue 13)
 
     @property
     def nq(self) -> int:
