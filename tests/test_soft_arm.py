@@ -243,3 +243,26 @@ def test_env_bad_input(kw, field):
     kw = {"spec": {"elements": 6}, **kw}
     with pytest.raises(InputError, match=field):
         SoftArmEnv(2, **kw)
+
+
+def test_env_obstacle_holds_the_arm_off(device):
+    """A sphere (radius 0.1 m) in the path of the arm bent by rest curvature: without it the arm sweeps through
+    the sphere's centre region; with it (contact swept by the arm's radius 0.05 m) no node comes closer than
+    R + r - 1 cm over 1.5 s, and the solver never fails."""
+    centre = np.array([-0.35, 0.75, 0.0])
+    a = torch.tensor([[0.0, 1.5, 0.0, 1.5]], dtype=torch.float64)
+    closest = {}
+    for with_obstacle in (False, True):
+        obst = dict(kind="sphere", position=tuple(centre), size=0.1, damping=0.5) if with_obstacle else None
+        env = _env(1, device=device, actuation="curvature", segments=2, spec={"elements": 10}, obstacle=obst)
+        env.reset(seed=0)
+        d = 1.0
+        for _ in range(150):
+            _, _, _, _, info = env.step(a)
+            assert not bool(info["_failure"].any())
+            nodes = env._views["pose"][0, :, :3, 3].cpu().numpy()
+            d = min(d, float(np.min(np.linalg.norm(nodes - centre, axis=1))))
+        closest[with_obstacle] = d
+    assert closest[False] < 0.05 and closest[True] > 0.15 - 0.01, closest
+    with pytest.raises(InputError, match="obstacle"):
+        _env(1, obstacle={"kind": "sphere", "position": (0, 0, 0), "size": 0.1, "colour": 3})

@@ -34,7 +34,7 @@ from flexwarp.envs.failures import failure_codes, failure_reasons
 from flexwarp.envs.moving_target import MovingTarget
 from flexwarp.envs.observation import numpy_dtype
 from flexwarp.errors import InputError
-from flexwarp.scenes.soft_arm import SoftArmSpec, soft_arm
+from flexwarp.scenes.soft_arm import SoftArmSpec, add_obstacle_contact, soft_arm
 from flexwarp.solver import GeneralizedAlpha, SolverOptions, solve_static
 
 CASE1_BOX = (-0.6, 0.6, 0.3, 0.9, -0.6, 0.6)  # target box of case 1 [m] (arm along +y from the origin)
@@ -85,6 +85,9 @@ class SoftArmEnv(VectorEnv):
       target_speed [m/s], target_interval [s], target_box, target_radius [m]: the moving target (case 1).
       failure_penalty: reward of a failed step. state_bound: |observation| above it counts as diverged.
       n_obs: arm nodes in the observation. obs_dtype; rho_inf, max_iter: solver options; seed.
+      obstacle: None, or a static obstacle touching the arm: dict(kind="sphere" | "capsule" | "box", position,
+        size, rotation=None, stiffness=1e6 [N/m^2 of arm], damping=0 [s/m], friction=0) (flexwarp.contact;
+        soft_arm.add_obstacle_contact).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -94,7 +97,8 @@ class SoftArmEnv(VectorEnv):
                  max_curvature: float = 1.5, episode_time: float = 10.0, target_speed: float = 0.5,
                  target_interval: float = 0.7, target_box=CASE1_BOX, target_radius: float = 0.05,
                  failure_penalty: float = 1000.0, state_bound: float = 1e3, n_obs: int = 11,
-                 obs_dtype=torch.float32, rho_inf: float = 0.5, max_iter: int = 25, seed: int | None = None):
+                 obstacle: dict | None = None, obs_dtype=torch.float32, rho_inf: float = 0.5, max_iter: int = 25,
+                 seed: int | None = None):
         if actuation not in ("tendon", "curvature"):
             raise InputError(f"actuation must be 'tendon' or 'curvature', got {actuation!r}")
         self.num_envs = _count("num_envs", num_envs)
@@ -118,7 +122,7 @@ class SoftArmEnv(VectorEnv):
         self._gen.manual_seed(seed if seed is not None else int(torch.randint(0, 2**62, (1,)).item()))
         self.target = MovingTarget(self.num_envs, target_box, target_speed, target_interval, target_radius,
                                    self.device, self._gen)
-        self._build(rho_inf, max_iter)
+        self._build(rho_inf, max_iter, obstacle)
         n_obs = _count("n_obs", n_obs, 2)
         nn = len(self.handles.beam.nodes)
         self.obs_nodes = torch.as_tensor(np.unique(np.round(np.linspace(0, nn - 1, min(n_obs, nn))).astype(int)),
@@ -129,8 +133,15 @@ class SoftArmEnv(VectorEnv):
         self._needs_reset = True
 
     # ------------------------------------------------------------------ construction
-    def _build(self, rho_inf, max_iter):
+    def _build(self, rho_inf, max_iter, obstacle):
         builder, self.handles = soft_arm(self.spec)
+        if obstacle is not None:
+            if not isinstance(obstacle, dict) or "kind" not in obstacle:
+                raise InputError(f"obstacle must be a dict with kind, position, size, ..., got {obstacle!r}")
+            try:
+                add_obstacle_contact(builder, self.handles, **obstacle)
+            except TypeError as exc:
+                raise InputError(f"obstacle: {exc}") from None
         self.num_act = len(self.handles.tendons) if self.actuation == "tendon" else 2 * self.spec.segments
         self.builder = builder
         self.model, self.state = builder.finalize(batch=self.num_envs, device=str(self.wp_device))

@@ -78,6 +78,7 @@ class SoftArmHandles:
     clamp: int
     tendons: list = field(default_factory=list)
     curvature: list = field(default_factory=list)
+    parts: list = field(default_factory=list)  # the beams the arm is made of (one per element when tapered)
     element_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
     node_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
     tendon_angles: tuple = TENDON_ANGLES
@@ -111,18 +112,20 @@ def arm_poses(spec: SoftArmSpec) -> list:
     return [se3np.make(rot, x * spec.length * k / spec.elements) for k in range(spec.elements + 1)]
 
 
-def _add_tapered_beam(b: SceneBuilder, spec: SoftArmSpec, radii) -> Beam:
-    """One beam of one section, or a chain of one-element beams when the radius varies."""
+def _add_tapered_beam(b: SceneBuilder, spec: SoftArmSpec, radii) -> tuple[Beam, list]:
+    """(the arm, its parts): one beam of one section, or a chain of one-element beams when the radius varies."""
     poses = arm_poses(spec)
     if np.ptp(radii) == 0.0:
-        return b.add_beam_from_poses(poses, rod_section(float(radii[0]), spec), None, name=spec.name)
-    nodes, elems = [], []
+        beam = b.add_beam_from_poses(poses, rod_section(float(radii[0]), spec), None, name=spec.name)
+        return beam, [beam]
+    nodes, elems, parts = [], [], []
     for e in range(spec.elements):
         part = b.add_beam_from_poses(poses[e : e + 2], rod_section(float(radii[e]), spec), None,
                                      start_node=nodes[-1] if nodes else None, name=f"{spec.name}.{e}")
         nodes.extend(part.nodes if not nodes else part.nodes[1:])
         elems.extend(part.elements)
-    return Beam(nodes, elems, spec.name)
+        parts.append(part)
+    return Beam(nodes, elems, spec.name), parts
 
 
 def tendon_offsets(node_radius: np.ndarray, fraction: float, angle: float) -> np.ndarray:
@@ -155,11 +158,24 @@ def soft_arm(spec: SoftArmSpec | None = None, **kw) -> tuple[SceneBuilder, SoftA
     spec.check()
     b = SceneBuilder(gravity=spec.gravity, inertia=spec.inertia)
     r_elem, r_node = arm_radii(spec)
-    beam = _add_tapered_beam(b, spec, r_elem)
+    beam, parts = _add_tapered_beam(b, spec, r_elem)
     clamp = b.add_joint("rigid", None, beam.first, name="clamp")
     tendons = _add_tendons(b, beam, spec, r_node) if spec.actuation == "tendon" else []
     curvature = _add_curvature(b, beam, spec) if spec.actuation == "curvature" else []
-    return b, SoftArmHandles(beam, beam.last, clamp, tendons, curvature, r_elem, r_node)
+    return b, SoftArmHandles(beam, beam.last, clamp, tendons, curvature, parts, r_elem, r_node)
+
+
+def add_obstacle_contact(b: SceneBuilder, handles: SoftArmHandles, kind: str, position, size, rotation=None,
+                         stiffness: float = 1e6, damping: float = 0.0, friction: float = 0.0) -> int:
+    """A static obstacle (flexwarp.contact: "sphere", "capsule", "box", "plane") and its contact with every element
+    of the arm, swept by each element's radius; stiffness per metre of arm [N/m^2], Hunt-Crossley damping [s/m],
+    Coulomb friction. Returns the obstacle index."""
+    obstacle = b.add_obstacle(kind, position=position, rotation=rotation, size=size)
+    for k, part in enumerate(handles.parts):
+        r = float(handles.element_radius[part.elements[0]])
+        b.add_contact(part, obstacle, stiffness, damping=damping, friction=friction, radius=r,
+                      name=f"{handles.beam.name}.contact{obstacle}.{k}")
+    return obstacle
 
 
 def arm_mass(spec: SoftArmSpec) -> float:
