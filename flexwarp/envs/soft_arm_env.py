@@ -124,9 +124,9 @@ class SoftArmEnv(VectorEnv):
                                    self.device, self._gen)
         self._build(rho_inf, max_iter, obstacle)
         n_obs = _count("n_obs", n_obs, 2)
-        nn = len(self.handles.beam.nodes)
-        self.obs_nodes = torch.as_tensor(np.unique(np.round(np.linspace(0, nn - 1, min(n_obs, nn))).astype(int)),
-                                         device=self.device)
+        arm = np.asarray(self.handles.beam.nodes)
+        pick = np.unique(np.round(np.linspace(0, arm.size - 1, min(n_obs, arm.size))).astype(int))
+        self.obs_nodes = torch.as_tensor(arm[pick], device=self.device)
         self._make_spaces()
         self.episode_return = torch.zeros(self.num_envs, dtype=torch.float64, device=self.device)
         self.episode_length = torch.zeros(self.num_envs, dtype=torch.int64, device=self.device)
