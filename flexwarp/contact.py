@@ -194,6 +194,8 @@ def add_contact(builder, candidate, obstacle, stiffness, damping=0.0, friction=0
     if on not in ON_CHOICES:
         raise InputError(f"contact.on must be one of {list(ON_CHOICES)}, got {on!r}")
     if hasattr(candidate, "elements") and hasattr(candidate, "nodes"):
+        if end_offset is not None or np.any(np.asarray(offset, dtype=float) != 0):
+            raise InputError("contact.offset/end_offset: a beam's contact sweeps its section; give no offsets")
         nodes, elems = _beam_points(builder, candidate, on, radius)
     else:
         nodes, elems = _body_points(builder, candidate, radius, offset, end_offset, samples)
@@ -242,12 +244,14 @@ class ContactModel:
         return sum(a.capacity for a in self.arrays.values())
 
 
-def _csr(items, n_items):
-    """(unique owners in first-seen order, CSR starts, permutation) of a list of owner ids."""
-    owners = list(dict.fromkeys(items))
-    order = sorted(range(n_items), key=lambda i: owners.index(items[i]))
-    counts = [sum(1 for x in items if x == o) for o in owners]
-    return owners, np.concatenate([[0], np.cumsum(counts)]).astype(np.int32), order
+def _csr(items):
+    """(owners in first-seen order, CSR starts, permutation grouping the items by owner) of a list of owner ids."""
+    groups = {}
+    for i, x in enumerate(items):
+        groups.setdefault(x, []).append(i)
+    counts = [len(g) for g in groups.values()]
+    order = [i for g in groups.values() for i in g]
+    return list(groups), np.concatenate([[0], np.cumsum(counts)]).astype(np.int32), order
 
 
 def _instance_points(builder):
@@ -294,8 +298,8 @@ def build_contact_model(builders, batch: int, device) -> ContactModel | None:
             raise InputError(f"builder {i} has different obstacles or contact pairs from builder 0")
     npts, epts = per[0]
     pn, pe = [p["node"] for p in npts], [p["elem"] for p in epts]
-    cnodes, nstart, norder = _csr(pn, len(pn))
-    celems, estart, eorder = _csr(pe, len(pe))
+    cnodes, nstart, norder = _csr(pn)
+    celems, estart, eorder = _csr(pe)
     i32 = lambda x: wp.array(np.asarray(x if len(x) else [0], np.int32), dtype=int, device=device)  # noqa: E731
     per_n = [[p[0][k] for k in norder] for p in per]
     per_e = [[p[1][k] for k in eorder] for p in per]
@@ -326,6 +330,7 @@ def _obstacles(cm):
 def assemble_elements(model, ws, pose, tan, v, res_scale, k_scale, c_scale):
     """Line contacts into the element slots (after the beam element kernels, before kernels.nodes)."""
     cm = model.contact
+    ws.contact_rate = c_scale / res_scale if res_scale else 0.0  # gamma' in dynamics, 0 in statics (limit_step)
     if cm is None or cm.n_celem == 0:
         return
     f = wp.float64
@@ -346,6 +351,20 @@ def assemble_nodes(model, ws, pose, tan, v, res_scale, k_scale, c_scale):
               inputs=[cm.cnode_node, cm.cnode_start, cm.npoint_obstacle, cm.npoint_offset, cm.npoint_param,
                       *_obstacles(cm), ws.active, pose, tan, v, f(res_scale), f(k_scale), f(c_scale)],
               outputs=[ws.resid, ws.diag], device=model.device)
+
+
+def limit_step(model, ws):
+    """Damped Newton step where friction would reverse a sliding point's slip past the regularisation zone in one
+    iteration (Sec. 13.4); active in dynamics only (ws.contact_rate = gamma' > 0, set by assemble)."""
+    cm = model.contact
+    rate = getattr(ws, "contact_rate", 0.0)
+    if cm is None or rate <= 0.0:
+        return
+    wp.launch(kernels.friction_step_limit, dim=model.batch,
+              inputs=[model.elem_node, cm.npoint_node, cm.npoint_obstacle, cm.npoint_offset, cm.npoint_param,
+                      cm.epoint_elem, cm.epoint_obstacle, cm.epoint_s, cm.epoint_param, *_obstacles(cm), cm.n_npoint,
+                      cm.n_epoint, model.n, ws.active, ws.pose, ws.v, wp.float64(rate)],
+              outputs=[ws.sol], device=model.device)
 
 
 # ---- reporting and per-instance obstacles ----

@@ -348,3 +348,95 @@ def element_point_forces(
                                  obstacle_size[b % obstacle_size.shape[0], o],
                                  point_param[b % point_param.shape[0], j])
     force_out[b, j] = point_weight[b % point_weight.shape[0], j] * f
+
+
+@wp.func
+def reversal_limit(p: wp.vec3d, pdot: wp.vec3d, dpdot: wp.vec3d, kind: int, hw: wp.mat44d, size: wp.vec3d,
+                   param: vec6d):
+    """Largest fraction of a Newton step that keeps a sliding contact point from reversing its slip past the
+    regularisation zone in one iteration (Sec. 13.4): (|v_t| + v_s) / |dv_t| where the step would land at
+    v_t' with v_t' . v_t < 0 and |v_t'| > v_s; 1 otherwise."""
+    if param[3] <= ZERO:
+        return ONE
+    d, n, hm = shape_distance(kind, hw, size, p)
+    if param[0] - d <= ZERO:
+        return ONE
+    vs = param[4]
+    vt = pdot - wp.dot(n, pdot) * n
+    dvt = dpdot - wp.dot(n, dpdot) * n
+    vt1 = vt + dvt
+    if wp.dot(vt1, vt) < ZERO and wp.length(vt1) > vs and wp.length(vt) > vs:
+        return (wp.length(vt) + vs) / wp.length(dvt)
+    return ONE
+
+
+@wp.kernel
+def friction_step_limit(
+    # Model:
+    elem_node: wp.array2d(dtype=int),
+    npoint_node: wp.array(dtype=int),
+    npoint_obstacle: wp.array(dtype=int),
+    npoint_offset: wp.array2d(dtype=wp.vec3d),
+    npoint_param: wp.array2d(dtype=vec6d),
+    epoint_elem: wp.array(dtype=int),
+    epoint_obstacle: wp.array(dtype=int),
+    epoint_s: wp.array(dtype=wp.float64),
+    epoint_param: wp.array2d(dtype=vec6d),
+    obstacle_kind: wp.array(dtype=int),
+    obstacle_pose: wp.array2d(dtype=wp.mat44d),
+    obstacle_size: wp.array2d(dtype=wp.vec3d),
+    n_npoint: int,
+    n_epoint: int,
+    n_unknown: int,
+    # Data in:
+    active_in: wp.array(dtype=int),
+    pose_in: wp.array2d(dtype=wp.mat44d),
+    v_in: wp.array2d(dtype=wp.float64),
+    rate: wp.float64,
+    # Data in/out:
+    sol_io: wp.array2d(dtype=wp.float64),
+):
+    """Scales the Newton step of an instance (damped Newton) so that no sliding contact point reverses its slip
+    beyond the regularisation zone in one iteration (Sec. 13.4); its velocities change by rate * dx."""
+    b = wp.tid()
+    if active_in[b] == 0:
+        return
+    sigma = ONE
+    op = obstacle_pose.shape[0]
+    osz = obstacle_size.shape[0]
+    for j in range(n_npoint):
+        node = npoint_node[j]
+        h = pose_in[b, node]
+        rm = lie.rot(h)
+        r0 = 6 * node
+        c = npoint_offset[b % npoint_offset.shape[0], j]
+        u = wp.vec3d(v_in[b, r0], v_in[b, r0 + 1], v_in[b, r0 + 2])
+        w = wp.vec3d(v_in[b, r0 + 3], v_in[b, r0 + 4], v_in[b, r0 + 5])
+        du = wp.vec3d(sol_io[b, r0], sol_io[b, r0 + 1], sol_io[b, r0 + 2])
+        dw = wp.vec3d(sol_io[b, r0 + 3], sol_io[b, r0 + 4], sol_io[b, r0 + 5])
+        o = npoint_obstacle[j]
+        sigma = wp.min(sigma, reversal_limit(lie.pos(h) + rm * c, rm * (u + wp.cross(w, c)),
+                                             rate * (rm * (du + wp.cross(dw, c))), obstacle_kind[o],
+                                             obstacle_pose[b % op, o], obstacle_size[b % osz, o],
+                                             npoint_param[b % npoint_param.shape[0], j]))
+    for j in range(n_epoint):
+        e = epoint_elem[j]
+        na = elem_node[e, 0]
+        nb = elem_node[e, 1]
+        ha = pose_in[b, na]
+        hb = pose_in[b, nb]
+        s = epoint_s[j]
+        ra = lie.rot(ha)
+        rb = lie.rot(hb)
+        va = ra * wp.vec3d(v_in[b, 6 * na], v_in[b, 6 * na + 1], v_in[b, 6 * na + 2])
+        vb = rb * wp.vec3d(v_in[b, 6 * nb], v_in[b, 6 * nb + 1], v_in[b, 6 * nb + 2])
+        da = ra * wp.vec3d(sol_io[b, 6 * na], sol_io[b, 6 * na + 1], sol_io[b, 6 * na + 2])
+        db = rb * wp.vec3d(sol_io[b, 6 * nb], sol_io[b, 6 * nb + 1], sol_io[b, 6 * nb + 2])
+        o = epoint_obstacle[j]
+        sigma = wp.min(sigma, reversal_limit((ONE - s) * lie.pos(ha) + s * lie.pos(hb), (ONE - s) * va + s * vb,
+                                             rate * ((ONE - s) * da + s * db), obstacle_kind[o],
+                                             obstacle_pose[b % op, o], obstacle_size[b % osz, o],
+                                             epoint_param[b % epoint_param.shape[0], j]))
+    if sigma < ONE:
+        for i in range(n_unknown):
+            sol_io[b, i] = sigma * sol_io[b, i]

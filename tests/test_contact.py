@@ -192,3 +192,28 @@ def test_outer_radius_of_the_sections():
     assert outer_radius(Section.tube(0.05, 0.03)) == pytest.approx(0.025, rel=1e-14)
     assert outer_radius(Section.rectangle(0.03, 0.04)) == pytest.approx(0.025, rel=1e-14)
     assert outer_radius(Section.user(np.eye(6), np.eye(6))) is None
+
+
+def test_friction_step_limit_keeps_newton_out_of_the_stick_slip_cycle(device, monkeypatch):
+    """A soft rod falls across a rock with friction (examples/scenes/soft_beam_on_rock.toml, h = 5e-3): with the
+    exact friction tangent alone Newton 2-cycles where the tip's slip reverses (Sec. 13.7); the damped step that
+    keeps a sliding point from reversing past the regularisation zone converges at every step."""
+    from pathlib import Path
+
+    from flexwarp import contact
+    from flexwarp.io.scene_loader import load_scene
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "scenes" / "soft_beam_on_rock.toml"
+
+    def worst_status():
+        b, _, sol = load_scene(path)
+        model, state = b.finalize(device=device)
+        sim = GeneralizedAlpha(model, sol.options)
+        sim.initialize(state)
+        for _ in range(round(0.5 / sol.dt)):
+            sim.step(state)
+        return int(state.status.numpy().max())
+
+    assert worst_status() == 0
+    monkeypatch.setattr(contact, "limit_step", lambda model, ws: None)
+    assert worst_status() != 0

@@ -90,6 +90,8 @@ def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
         mat = dense_matrix(model, ws)
         wp.launch(linear_solvers.dense_solve, dim=model.batch, inputs=[ws.active, ws.resid, mat.transpose((1, 2, 0))],
                   outputs=[ws.sol, ws.status], device=model.device)
+        if model.contact is not None:  # contact (issue 13): damped step where friction would reverse a slip
+            contact.limit_step(model, ws)
         return
     p = ws.plan
     wp.launch(linear_solvers.structured_solve, dim=model.batch,
@@ -97,3 +99,5 @@ def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
                       ws.resid,
                       ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border, ws.lmat, ws.gvec, ws.gmat],
               outputs=[ws.sol, ws.status], device=model.device)
+    if model.contact is not None:  # contact (issue 13): damped step where friction would reverse a slip
+        contact.limit_step(model, ws)
