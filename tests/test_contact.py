@@ -217,3 +217,22 @@ def test_friction_step_limit_keeps_newton_out_of_the_stick_slip_cycle(device, mo
     assert worst_status() == 0
     monkeypatch.setattr(contact, "limit_step", lambda model, ws: None)
     assert worst_status() != 0
+
+
+def test_heterogeneous_batch_of_obstacles(device):
+    """finalize_batch with per-instance obstacle sizes: each ball rests on its own sphere, at the law's
+    penetration below its top."""
+    from flexwarp.builder import finalize_batch
+
+    builders = []
+    for a in (0.2, 0.3):
+        b = SceneBuilder(gravity=(0.0, 0.0, -G))
+        ball = b.add_body(1.0, [1e-3] * 3, position=(0.0, 0.0, a + 0.06))
+        dome = b.add_obstacle("sphere", (0.0, 0.0, 0.0), size=a)
+        b.add_contact(ball, dome, 1e4, damping=10.0, friction=0.3, slip_velocity=1e-2, radius=0.05)
+        builders.append(b)
+    model, state = finalize_batch(builders, device=device)
+    assert model.contact.obstacle_size.shape == (2, 1)
+    run(model, state, DT_MAX, 2.0)
+    np.testing.assert_allclose(state.positions[:, 0, 2], np.array([0.2, 0.3]) + 0.05 - rest_penetration(G, 1e4, 1e-4),
+                               rtol=1e-6)
