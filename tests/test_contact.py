@@ -192,3 +192,47 @@ def test_outer_radius_of_the_sections():
     assert outer_radius(Section.tube(0.05, 0.03)) == pytest.approx(0.025, rel=1e-14)
     assert outer_radius(Section.rectangle(0.03, 0.04)) == pytest.approx(0.025, rel=1e-14)
     assert outer_radius(Section.user(np.eye(6), np.eye(6))) is None
+
+
+def test_friction_step_limit_keeps_newton_out_of_the_stick_slip_cycle(device, monkeypatch):
+    """A soft rod falls across a rock with friction (examples/scenes/soft_beam_on_rock.toml, h = 5e-3): with the
+    exact friction tangent alone Newton 2-cycles where the tip's slip reverses (Sec. 13.7); the damped step that
+    keeps a sliding point from reversing past the regularisation zone converges at every step."""
+    from pathlib import Path
+
+    from flexwarp import contact
+    from flexwarp.io.scene_loader import load_scene
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "scenes" / "soft_beam_on_rock.toml"
+
+    def worst_status():
+        b, _, sol = load_scene(path)
+        model, state = b.finalize(device=device)
+        sim = GeneralizedAlpha(model, sol.options)
+        sim.initialize(state)
+        for _ in range(round(0.5 / sol.dt)):
+            sim.step(state)
+        return int(state.status.numpy().max())
+
+    assert worst_status() == 0
+    monkeypatch.setattr(contact, "limit_step", lambda model, ws: None)
+    assert worst_status() != 0
+
+
+def test_heterogeneous_batch_of_obstacles(device):
+    """finalize_batch with per-instance obstacle sizes: each ball rests on its own sphere, at the law's
+    penetration below its top."""
+    from flexwarp.builder import finalize_batch
+
+    builders = []
+    for a in (0.2, 0.3):
+        b = SceneBuilder(gravity=(0.0, 0.0, -G))
+        ball = b.add_body(1.0, [1e-3] * 3, position=(0.0, 0.0, a + 0.06))
+        dome = b.add_obstacle("sphere", (0.0, 0.0, 0.0), size=a)
+        b.add_contact(ball, dome, 1e4, damping=10.0, friction=0.3, slip_velocity=1e-2, radius=0.05)
+        builders.append(b)
+    model, state = finalize_batch(builders, device=device)
+    assert model.contact.obstacle_size.shape == (2, 1)
+    run(model, state, DT_MAX, 2.0)
+    np.testing.assert_allclose(state.positions[:, 0, 2], np.array([0.2, 0.3]) + 0.05 - rest_penetration(G, 1e4, 1e-4),
+                               rtol=1e-6)
