@@ -3,7 +3,9 @@
 Physics against independent solutions: the static sag of the tapered arm under gravity against a planar
 Reissner-beam boundary-value problem shot with scipy (same piecewise-constant sections, extensible and
 shearable), with its convergence in the element count; a tendon-bent uniform arm against the constant-curvature
-arc (kappa = T r / EI, axial strain -T / EA); a rest curvature against the arc of that curvature. The env: API
+arc (kappa = T r / EI, axial strain -T / EA); the tapered arm's converging tendon route against the planar
+Cosserat-rod tendon statics (Rucker-Webster in the plane) at order 2; a rest curvature against the arc of that
+curvature; an obstacle that holds the arm off. The env: API
 shapes, action clipping, reset masks, autoreset, the moving target of Elastica-RL case 1, bad input.
 """
 import math
@@ -126,6 +128,63 @@ def test_tendon_bends_the_arm_into_the_arc(which, device):
     side = [(-1, 0, 0), (0, 0, 1), (1, 0, 0), (0, 0, -1)][which]
     expected = _arc_tip(tension * r * spec.length / ei, spec.length * (1 - tension / ea), side)
     np.testing.assert_allclose(tip_position(s, h)[0], expected, atol=1e-9)
+
+
+def tapered_tendon_tip(spec: SoftArmSpec, tension: float):
+    """Tip (x, y) in the section frame of the base (x along the arm) of the weightless arm bent by tendon 0 (offset
+    rho(s) = tendon_offset r(s) along local y, linear in s), sections piecewise constant per element: the planar
+    Cosserat rod with a frictionless tendon ending at the tip (Rucker and Webster 2011 reduced to the plane). The
+    distal part is free of other loads, so at every s: n = -T t, m = -r x T t with t the tendon's unit tangent
+    (body frame, along u x r + r' + v); n = (EA eps, k G A gam), m = EI kappa; solved for (eps, gam, kappa)
+    pointwise and integrated element by element with solve_ivp."""
+    r_elem, _ = arm_radii(spec)
+    le, length = spec.length / spec.elements, spec.length
+    gmod = spec.E / (2 * (1 + spec.poisson))
+    rho0 = spec.tendon_offset * spec.base_radius
+    drho = spec.tendon_offset * (spec.tip_radius - spec.base_radius) / length
+
+    def strains(s, a, i):
+        rho, eps, gam, kap = rho0 + drho * s, 0.0, 0.0, 0.0
+        for _ in range(100):  # fixed point: the tendon's direction depends weakly on the strains
+            px, py = 1 + eps - kap * rho, drho + gam
+            nrm = math.hypot(px, py)
+            new = (-tension * px / nrm / (spec.E * a), -tension * py / nrm / (spec.shear_coefficient * gmod * a),
+                   rho * tension * px / nrm / (spec.E * i))
+            if max(abs(new[0] - eps), abs(new[1] - gam), abs(new[2] - kap)) < 1e-15:
+                break
+            eps, gam, kap = new
+        return eps, gam, kap
+
+    x = np.zeros(3)  # x, y, section angle
+    for e, r in enumerate(r_elem):
+        a = math.pi * r * r
+        i = a * a / (4 * math.pi)
+
+        def rhs(s, y, a=a, i=i):
+            eps, gam, kap = strains(s, a, i)
+            c, sn = math.cos(y[2]), math.sin(y[2])
+            return [(1 + eps) * c - gam * sn, (1 + eps) * sn + gam * c, kap]
+
+        x = solve_ivp(rhs, (e * le, (e + 1) * le), x, rtol=1e-12, atol=1e-14, method="DOP853").y[:, -1]
+    return x[:2]
+
+
+def test_tapered_tendon_arm_against_planar_cosserat_tendon_model(device):
+    """Tapered arm (radius 0.05 -> 0.025 m, eyelets at 0.8 r: a converging route) bent by tendon 0 at 600 N,
+    against the planar Cosserat-rod tendon statics (tapered_tendon_tip) of the same piecewise-constant arm: the
+    tip converges at order 2 (0.92 -> 0.22 mm from 10 to 20 elements); the uniform arm matches it to 1e-12 m."""
+    errs = []
+    for tip_radius, ne in ((0.05, 5), (0.025, 10), (0.025, 20)):
+        spec = SoftArmSpec(elements=ne, tip_radius=tip_radius)
+        b, h = soft_arm(spec)
+        m, s = b.finalize(1, device)
+        set_tendon_tension(m, s, [600.0, 0.0, 0.0, 0.0])
+        solve_static(m, s, load_steps=4)
+        tip = tip_position(s, h)[0]  # section frame of the base: local x = world +y, local y = world -x
+        assert abs(tip[2]) < 1e-12
+        errs.append(np.linalg.norm(np.array([tip[1], -tip[0]]) - tapered_tendon_tip(spec, 600.0)))
+    assert errs[0] < 1e-12
+    assert errs[2] < 3e-4 and errs[2] < 0.3 * errs[1], errs
 
 
 def test_rest_curvature_segments_give_the_arc(device):
