@@ -1,0 +1,24 @@
+"""Derivatives of the simulation (issue 14).
+
+Trajectory sensitivities and adjoint gradients (docs/derivatives_adjoint.md):
+  step_jacobians  StepJacobians, StepLinearization: Jacobians of one converged generalized-alpha step
+  parameters      Param, ParamSet: linear parameter directions in stiffness, mass, load and damping arrays
+  inputs          InputMap: per-step joint forces and drive targets
+  outputs         NodePoint, JointCoord, Velocity: outputs with their tangent Jacobians
+  rollout         Rollout, Tape: the differentiable forward run (stored or checkpointed)
+  sensitivities   sensitivities: forward (direct) sensitivities to parameters
+  adjoint         vjp, gradient: discrete adjoint, one transposed solve per step
+  costs           TrackingCost, point_distance_cost
+  torch_rollout   RolloutFunction, rollout_torch: torch.autograd.Function (imports torch lazily)
+"""
+from flexwarp.derivatives.adjoint import gradient, vjp
+from flexwarp.derivatives.costs import TrackingCost, point_distance_cost
+from flexwarp.derivatives.inputs import InputMap
+from flexwarp.derivatives.outputs import JointCoord, NodePoint, Velocity
+from flexwarp.derivatives.parameters import Param, ParamSet
+from flexwarp.derivatives.rollout import Rollout, Tape
+from flexwarp.derivatives.sensitivities import sensitivities
+from flexwarp.derivatives.step_jacobians import StepJacobians, StepLinearization
+
+__all__ = ["gradient", "vjp", "TrackingCost", "point_distance_cost", "InputMap", "JointCoord", "NodePoint",
+           "Velocity", "Param", "ParamSet", "Rollout", "Tape", "sensitivities", "StepJacobians", "StepLinearization"]
