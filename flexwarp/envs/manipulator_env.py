@@ -273,7 +273,7 @@ class ManipulatorEnv(VectorEnv):
 
     def _advance(self, action) -> torch.Tensor:
         """Clips `action` into action_buffer and runs the substeps; returns the clipped action."""
-        a = torch.as_tensor(action, device=self.device).to(torch.float64)
+        a = torch.as_tensor(action, device=self.device).to(torch.float64).detach()  # step() is not differentiated
         if a.shape != (self.num_envs, self.num_act):
             raise InputError(f"action must have shape {(self.num_envs, self.num_act)}, got {tuple(a.shape)}")
         torch.clamp(a, -self.action_limit, self.action_limit, out=self.action_buffer)
@@ -341,6 +341,36 @@ class ManipulatorEnv(VectorEnv):
         else:
             obs = obs64.to(self.obs_dtype)
         return obs, reward.to(self.obs_dtype), terminated, truncated, info
+
+    # ------------------------------------------------------------------ gradients (issue 14, flexwarp.derivatives)
+    def differentiable_rollout(self, actions: torch.Tensor, checkpoint: int | None = None,
+                               options: SolverOptions | None = None) -> torch.Tensor:
+        """Open-loop rollout of torque actions (B, T, num_act) (they may require grad) from the current state, each
+        held for `substeps` solver steps; returns the tip positions (B, T, 3) after each env step as a float64
+        tensor whose gradient comes from the discrete adjoint (docs/derivatives_adjoint.md). The env's own state,
+        episode counters and targets are untouched. Torque control only (the PD modes feed the state back); the
+        actions are clipped to the action limits (zero gradient outside) as in step(). options: the rollout's solver
+        options (default: the env's dt, rho_inf, max_iter with Newton tolerances 1e-12, so that the gradient is that
+        of the converged step)."""
+        from flexwarp.derivatives import NodePoint, Rollout
+        from flexwarp.derivatives.torch_rollout import rollout_torch
+
+        if self.control != "torque":
+            raise InputError("differentiable_rollout needs control 'torque'")
+        a = torch.as_tensor(actions, device=self.device)
+        if a.ndim != 3 or a.shape[0] != self.num_envs or a.shape[2] != self.num_act:
+            raise InputError(f"actions must have shape ({self.num_envs}, T, {self.num_act}), got {tuple(a.shape)}")
+        key = ("rollout", checkpoint, options)
+        if getattr(self, "_grad_rollout", (None,))[0] != key:
+            opts = options or SolverOptions(dt=self.dt, rho_inf=self.sim.options.rho_inf,
+                                            max_iter=self.sim.options.max_iter, atol=1e-12, rtol=1e-12)
+            tip = NodePoint(self.scene.tip_node, tuple(np.asarray(self.scene.tip_offset, dtype=float)))
+            self._grad_rollout = (key, Rollout(self.model, opts, [tip], forces=self.actuated, targets=None,
+                                               checkpoint=checkpoint))
+        clipped = torch.maximum(torch.minimum(a.to(torch.float64), self.action_limit), -self.action_limit)
+        u = clipped.repeat_interleave(self.substeps, dim=1)
+        y = rollout_torch(self._grad_rollout[1], self.state, u)
+        return y[:, self.substeps - 1 :: self.substeps]
 
     def close_extras(self, **kwargs):
         if self._settler is not None:
