@@ -155,3 +155,26 @@ def test_heterogeneous_batch_equals_instances_alone(device):
         np.testing.assert_allclose(y[i], y1[0], rtol=0, atol=1e-12)
         assert rel_err(dy[i], dy1[0]) < 1e-10
     assert rel_err(dy[0], dy[1]) > 1e-3  # the instances differ
+
+
+def test_design_parameter_against_rebuilt_scenes(device):
+    """Param.design (outer tube diameter of both links): the direct sensitivities of the tip trajectory against
+    central differences of simulations of scenes rebuilt with d_outer +- eps (mass, stiffness, payload unchanged)."""
+    d0 = 0.030
+
+    def build(d):
+        return arm(drive_amplitude=1.0, drive_duration=0.3, d_outer=d)
+
+    b, hd = build(d0)
+    model, state = b.finalize(device=device)
+    tip = [NodePoint(hd.tip_node, tuple(hd.tip_offset))]
+    ro = Rollout(model, TIGHT, tip, params=[Param.design("d_outer", build, d0)], initialize=True)
+    _, dy, _ = sensitivities(ro, state, steps=15)
+
+    def run(d):
+        m, s = build(d)[0].finalize(device=device)
+        return Rollout(m, TIGHT, tip, initialize=True).run(s, steps=15)[0]
+    f1, f2 = ((run(d0 + e) - run(d0 - e)) / (2 * e) for e in (1e-5, 1e-6))
+    fd_quality = rel_err(f1, f2)
+    assert fd_quality < 1e-4 and np.abs(dy).max() > 1e-2
+    assert min(rel_err(dy[..., 0], f1), rel_err(dy[..., 0], f2)) < max(1e-6, 3 * fd_quality)

@@ -67,6 +67,25 @@ class Param:
         return Param(name or f"payload_{node}", {"node_mass": direction})
 
     @staticmethod
+    def design(name: str, builder_fn, value: float, step: float | None = None, fields=PARAM_FIELDS) -> "Param":
+        """A design variable of a scene (a tube diameter, a wall thickness, a material constant): the direction is
+        the central difference (builder_fn(value + step) - builder_fn(value - step)) / (2 step) of the builders'
+        stiffness, mass, load and damping arrays (SceneBuilder.instance_arrays). It is exact where the arrays are
+        at most quadratic in the variable (areas, masses) and O(step^2) otherwise (second moments); lengths and
+        frames are not moved (they must not depend on the variable). builder_fn returns a SceneBuilder (or a
+        (builder, handles) tuple); theta = 1 is one unit of the variable."""
+        h = step if step is not None else 1e-4 * max(abs(value), 1e-3)
+
+        def arrays(x):
+            bb = builder_fn(x)
+            return (bb[0] if isinstance(bb, tuple) else bb).instance_arrays()
+        ap, am, a0 = arrays(value + h), arrays(value - h), arrays(value)
+        for f in ("elem_length", "elem_d0", "joint_frame_parent", "joint_frame_child", "joint_axes"):
+            if not (np.allclose(ap[f], a0[f], rtol=0, atol=1e-12) and np.allclose(am[f], a0[f], rtol=0, atol=1e-12)):
+                raise InputError(f"Param.design {name!r}: the variable moves {f}, which a parameter cannot move")
+        return Param(name, {f: (ap[f] - am[f]) / (2 * h) for f in fields})
+
+    @staticmethod
     def direction(name: str, **terms) -> "Param":
         """Any direction: Param.direction("tube", elem_stiffness=dK, node_mass=dM)."""
         return Param(name, dict(terms))

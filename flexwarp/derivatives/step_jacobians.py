@@ -51,11 +51,11 @@ class StepCoefficients:
 
 
 def _bmm(a, x):
-    return np.einsum("bij,bjk->bik", a, x)
+    return np.matmul(a, x)
 
 
 def _bmtm(a, x):
-    return np.einsum("bji,bjk->bik", a, x)
+    return np.matmul(np.swapaxes(a, 1, 2), x)
 
 
 class StepLinearization:
@@ -73,8 +73,8 @@ class StepLinearization:
     def _blocks(self, mats, x, transpose=False):
         b, _, k = x.shape
         xn = x[:, : 6 * self.nn].reshape(b, self.nn, 6, k)
-        sub = "bnji,bnjk->bnik" if transpose else "bnij,bnjk->bnik"
-        return np.einsum(sub, mats, xn).reshape(b, 6 * self.nn, k)
+        m = np.swapaxes(mats, 2, 3) if transpose else mats
+        return np.matmul(m, xn).reshape(b, 6 * self.nn, k)
 
     def apply_p(self, x):
         """P dx (x: (B, nx, k))."""
