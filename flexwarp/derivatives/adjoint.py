@@ -1,6 +1,6 @@
 """Discrete adjoint of a rollout: the vector-Jacobian product of the outputs with respect to every step's inputs and
-the parameters, one transposed solve per step, backward (docs/derivatives_adjoint.md Sec. 4; Sonneville & Bruls
-2014, Sec. 4, the adjoint method on the Lie group).
+the parameters, one transposed solve per step, backward (docs/derivatives_adjoint.md §4; Sonneville & Bruls
+2014, the adjoint method on the Lie group).
 
 With mu_{n+1} = dJ/dx_{n+1} (B, nx) in the state tangent (outputs' contributions added at each step):
   J_w^T nu = [Q^T mu_{n+1}; 0],   dJ/du_n = -G_u^T nu,   dJ/dtheta += -G_theta^T nu,

@@ -1,4 +1,4 @@
-"""Costs of a rollout's outputs with their gradients (docs/derivatives_adjoint.md Sec. 5): J (B,) per instance and
+"""Costs of a rollout's outputs with their gradients (docs/derivatives_adjoint.md §5): J (B,) per instance and
 dJ/dy (B, N, m), for adjoint.gradient."""
 from __future__ import annotations
 

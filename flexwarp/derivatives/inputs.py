@@ -1,4 +1,4 @@
-"""Per-step inputs of a differentiated rollout (docs/derivatives_adjoint.md Sec. 2): applied forces on passive joint
+"""Per-step inputs of a differentiated rollout (docs/derivatives_adjoint.md §2): applied forces on passive joint
 coordinates (State.joint_force) and position targets of coordinates driven by kind "target" (State.drive_target q).
 
 u_n (B, nu) = (joint forces of `forces`, targets of `targets`) holds during step n -> n+1 (the residual at t_{n+1}).

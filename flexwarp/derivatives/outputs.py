@@ -1,5 +1,5 @@
 """Outputs of a differentiated rollout: functions y(x) of the state after each step with their derivative in the
-tangent space of the state (docs/derivatives_adjoint.md Sec. 1, 4).
+tangent space of the state (docs/derivatives_adjoint.md §1, §4).
 
 The state tangent delta x = (d_H (6 nn, right-trivialised: H exp(d_H)), dq (njc), dv (nq), dvdot (nq), da (nq)),
 size nx = 4 nq. An output spec gives its values (B, m) and its Jacobian dy/dx (B, m, nx) from the state arrays.

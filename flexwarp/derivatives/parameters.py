@@ -1,5 +1,5 @@
 """Parameters of the derivatives: linear directions in the model's stiffness, mass, load and damping arrays
-(docs/derivatives_adjoint.md Sec. 2).
+(docs/derivatives_adjoint.md §2).
 
 A parameter theta_k moves model fields along fixed directions, field = base + sum_k theta_k D_k, with theta = 0 the
 model as built. The step residual is linear in every supported field (elastic forces in elem_stiffness, inertia and

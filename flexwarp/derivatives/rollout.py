@@ -1,6 +1,6 @@
 """A rollout that can be differentiated: the forward run on the existing solver (any device), with per-step inputs,
 parameters and outputs, and a tape of the converged steps, stored or recomputed from checkpoints
-(docs/derivatives_adjoint.md Sec. 3)."""
+(docs/derivatives_adjoint.md §3)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field

@@ -1,5 +1,5 @@
-"""Forward (direct) sensitivities of a rollout's outputs to parameters (docs/derivatives_adjoint.md Sec. 3;
-Sonneville & Bruls 2014, Sec. 3, the direct method on the Lie group).
+"""Forward (direct) sensitivities of a rollout's outputs to parameters (docs/derivatives_adjoint.md §3;
+Sonneville & Bruls 2014, the direct method on the Lie group).
 
 Per step, with the step's Jacobians (step_jacobians.py) and S_n = dx_n/dtheta (B, nx, P) in the state tangent:
   dw = -J_w^{-1} (E P S_n + G_theta),   S_{n+1} = P S_n + Q dw[:nq],   dy_{n+1}/dtheta = C_y(x_{n+1}) S_{n+1},

@@ -1,5 +1,5 @@
-"""Jacobians of one converged Lie-group generalized-alpha step (docs/derivatives_adjoint.md Sec. 1; Sonneville &
-Bruls 2014, Sec. 3-4; formulation Sec. 5.2).
+"""Jacobians of one converged Lie-group generalized-alpha step (docs/derivatives_adjoint.md §1; Sonneville &
+Bruls 2014, direct and adjoint methods; formulation Sec. 5.2).
 
 A step n -> n+1 solves G(x_{n+1}(x_n, w), y; theta, u_n) = 0 for w = h Dq (nq) and y = s lambda_{n+1} (nc), with
   x_{n+1} = (H_n exp(w_i) per node, q_n + w_q, v* + gamma' (w - w_p), beta' (w - w_p), a* + c_a beta' (w - w_p)),

@@ -1,5 +1,5 @@
 """torch.autograd.Function of a rollout: outputs y (B, N, m) of the inputs u (B, N, nu) and parameters theta (B, P),
-with the backward pass by the discrete adjoint (adjoint.vjp; docs/derivatives_adjoint.md Sec. 6).
+with the backward pass by the discrete adjoint (adjoint.vjp; docs/derivatives_adjoint.md §6).
 
     ro = Rollout(model, options, outputs=[NodePoint(tip, offset)], params=[Param.scale("elem_stiffness")])
     y = rollout_torch(ro, state, u, theta)        # u, theta torch float64 tensors, may require grad
