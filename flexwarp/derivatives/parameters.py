@@ -108,10 +108,15 @@ class ParamSet:
                 raise InputError(f"parameter field must be one of {PARAM_FIELDS}, got {f!r}")
         self.base = {f: self._per_instance(getattr(model, f).numpy(), b) for f in fields}
         self.dirs = [{f: self._resolve(f, d, b) for f, d in p.terms.items()} for p in self.params]
-        arrays = {f: wp.array(self.base[f], dtype=WARP_DTYPES[f], device=model.device) for f in fields}
+        dev = model.device
+        arrays = {f: wp.array(self.base[f], dtype=WARP_DTYPES[f], device=dev) for f in fields}
         self.model = dataclasses.replace(model, **arrays)
         self.theta = np.zeros((b, len(self.params)))
-        self._shifted = None
+        # one model per parameter with its fields at current + D_k; arrays kept (updated in place by set)
+        self._shifted = [
+            dataclasses.replace(self.model, **{f: wp.array(self.base[f] + d, dtype=WARP_DTYPES[f], device=dev)
+                                               for f, d in dirs.items()})
+            for dirs in self.dirs]
 
     @staticmethod
     def _per_instance(a, b):
@@ -138,20 +143,18 @@ class ParamSet:
         return out
 
     def set(self, theta):
-        """Sets theta (B, P) (or (P,), broadcast) in the model's arrays, in place (captured graphs see it)."""
+        """Sets theta (B, P) (or (P,), broadcast) in the model's arrays and the shifted models', in place (captured
+        graphs see it)."""
         theta = np.broadcast_to(np.asarray(theta, float), self.theta.shape).copy()
         self.theta = theta
-        for f, v in self.values(theta).items():
-            getattr(self.model, f).assign(wp.array(v, dtype=WARP_DTYPES[f], device=self.model.device))
-        self._shifted = None
+        dev = self.model.device
+        cur = self.values(theta)
+        for f, v in cur.items():
+            getattr(self.model, f).assign(wp.array(v, dtype=WARP_DTYPES[f], device=dev))
+        for mk, dirs in zip(self._shifted, self.dirs):
+            for f, d in dirs.items():
+                getattr(mk, f).assign(wp.array(cur[f] + d, dtype=WARP_DTYPES[f], device=dev))
 
     def shifted_models(self):
         """One model per parameter with its fields at current + D_k (dR/dtheta_k = R(shifted) - R(current))."""
-        if self._shifted is None:
-            cur = self.values(self.theta)
-            dev = self.model.device
-            self._shifted = [
-                dataclasses.replace(self.model, **{f: wp.array(cur[f] + d, dtype=WARP_DTYPES[f], device=dev)
-                                                   for f, d in dirs.items()})
-                for dirs in self.dirs]
         return self._shifted

@@ -163,6 +163,12 @@ class StepJacobians:
         self.ad = wp.zeros((b, nn), dtype=mat66d, device=dev)
         self.gk = wp.zeros((b, max(nj, 1), sk.NLOC, sk.NLOC), dtype=wp.float64, device=dev)
         self.bq = wp.zeros((b, max(nj, 1), 6, 3), dtype=wp.float64, device=dev)
+        self.xi = wp.zeros((b, model.nq), dtype=wp.float64, device=dev)
+        self.mats = [wp.zeros((b, model.n, model.n), dtype=wp.float64, device=dev) for _ in range(3)]
+        n_par = params.count if params is not None else 0
+        self.res = [wp.zeros((b, model.n), dtype=wp.float64, device=dev) for _ in range(1 + n_par)]
+        self.use_graphs = options.use_graphs
+        self._graph = None
         self._gk_maps = self._joint_index_maps()
 
     def _joint_index_maps(self):
@@ -183,49 +189,62 @@ class StepJacobians:
             maps.append((np.array(loc, int), np.array(glo, int)))
         return maps
 
-    def _load(self, rec, acc_level=False):
-        ws, st, dev = self.ws, self.st, self.model.device
-        for name, dtype in (("pose", wp.mat44d), ("q", wp.float64), ("v", wp.float64), ("vdot", wp.float64),
-                            ("lam", wp.float64)):
-            wp.copy(getattr(ws, name), wp.array(rec[name], dtype=dtype, device=dev))
-        wp.copy(st.time, wp.array(rec["time"], dtype=wp.float64, device=dev))
-        wp.copy(st.joint_force, wp.array(rec["joint_force"], dtype=wp.float64, device=dev))
-        wp.copy(st.drive_target, wp.array(rec["drive_target"], dtype=wp.vec3d, device=dev))
-        wp.copy(st.load_factor, wp.array(rec["load_factor"], dtype=wp.float64, device=dev))
+    def _load(self, rec):
+        ws, st = self.ws, self.st
+        for arr, name in ((ws.pose, "pose"), (ws.q, "q"), (ws.v, "v"), (ws.vdot, "vdot"), (ws.lam, "lam"),
+                          (st.time, "time"), (st.joint_force, "joint_force"), (st.drive_target, "drive_target"),
+                          (st.load_factor, "load_factor")):
+            arr.assign(np.ascontiguousarray(rec[name]))
+        if "xi" in rec:
+            self.xi.assign(np.ascontiguousarray(rec["xi"]))
 
-    def _dense(self, model, res, k, m, c, toff, acc=0):
+    def _assemble(self, model, res, k, m, c, toff, mat_out=None, res_out=None, acc=0):
         ws = self.ws
         assemble(model, ws, self.st, ws.pose, ws.identity_tan, ws.q, ws.v, ws.vdot, ws.lam, res, k, m, c,
                  time_offset=toff, acc_level=acc)
-        return dense_matrix(model, ws).numpy().copy(), ws.resid.numpy().copy()
+        if mat_out is not None:
+            wp.copy(mat_out, dense_matrix(model, ws))
+        if res_out is not None:
+            wp.copy(res_out, ws.resid)
 
-    def _param_residuals(self, res0, scales, toff, acc=0):
-        """dG/dtheta (B, n, P) = G(shifted_k) - G(current)."""
-        if self.params is None or not self.params.count:
-            return np.zeros(res0.shape + (0,))
-        cols = []
-        for mk in self.params.shifted_models():
-            self._dense_resid(mk, scales, toff, acc)
-            cols.append(self.ws.resid.numpy() - res0)
-        return np.stack(cols, axis=2)
+    def _launch_step(self):
+        """Every launch of `at` (replayed from a graph after the first call): K, M, C, the residuals, K_g, T, Ad."""
+        m, c = self.model, self.coef
+        s, h = c.s, c.h
+        self._assemble(m, s, s, 0.0, 0.0, h, self.mats[0], self.res[0])
+        # with res = k = 0 the dynamic rows x velocity columns hold only s M (resp. s C, joint damping included):
+        # the joint blocks (B, B^T, B_q) lie in the constraint rows and multiplier columns
+        self._assemble(m, 0.0, 0.0, s, 0.0, h, self.mats[1])
+        self._assemble(m, 0.0, 0.0, 0.0, s, h, self.mats[2])
+        for k, mk in enumerate(self.params.shifted_models() if self.params is not None else []):
+            self._assemble(mk, s, s, 0.0, 0.0, h, res_out=self.res[k + 1])
+        if m.n_joint:
+            wp.launch(sk.joint_geometric_stiffness, dim=(m.n_joint, m.batch),
+                      inputs=[m.joint_parent, m.joint_child, m.joint_ncoord, m.joint_coord_adr, m.joint_drive,
+                              m.joint_frame_parent, m.joint_frame_child, m.joint_axes, m.drive_params, self.ws.pose,
+                              self.ws.q, self.ws.lam, self.st.time, wp.float64(h), self.st.drive_target,
+                              wp.float64(GK_EPS)],
+                      outputs=[self.gk, self.bq], device=m.device)
+        wp.launch(sk.node_step_maps, dim=(m.batch, m.n_node), inputs=[self.xi, wp.float64(1.0)],
+                  outputs=[self.tan, self.ad], device=m.device)
 
-    def _dense_resid(self, model, scales, toff, acc):
-        ws = self.ws
-        assemble(model, ws, self.st, ws.pose, ws.identity_tan, ws.q, ws.v, ws.vdot, ws.lam, *scales,
-                 time_offset=toff, acc_level=acc)
+    def _run_launches(self):
+        if not self.use_graphs:
+            self._launch_step()
+            return
+        if self._graph is None:
+            self._launch_step()  # eager first: allocations (dense matrix, plan) happen here
+            with wp.ScopedCapture(device=wp.get_device(self.model.device)) as cap:
+                self._launch_step()
+            self._graph = cap.graph
+        wp.capture_launch(self._graph)
 
     def _geometric(self):
-        """K_g (B, n, nq) = s d(B^T lambda)/d(config) and bq (B, nj, 6, 3) at the loaded state."""
-        m, ws, st = self.model, self.ws, self.st
-        b, n = m.batch, m.n
-        kg = np.zeros((b, n, m.nq))
+        """K_g (B, n, nq) = s d(B^T lambda)/d(config), bq (B, nj, 6, 3) and the raw local blocks, after a launch."""
+        m = self.model
+        kg = np.zeros((m.batch, m.n, m.nq))
         if not m.n_joint:
-            return kg, np.zeros((b, 0, 6, 3)), np.zeros((b, 0, sk.NLOC, sk.NLOC))
-        wp.launch(sk.joint_geometric_stiffness, dim=(m.n_joint, b),
-                  inputs=[m.joint_parent, m.joint_child, m.joint_ncoord, m.joint_coord_adr, m.joint_drive,
-                          m.joint_frame_parent, m.joint_frame_child, m.joint_axes, m.drive_params, ws.pose, ws.q,
-                          ws.lam, st.time, wp.float64(self.coef.h), st.drive_target, wp.float64(GK_EPS)],
-                  outputs=[self.gk, self.bq], device=m.device)
+            return kg, np.zeros((m.batch, 0, 6, 3)), np.zeros((m.batch, 0, sk.NLOC, sk.NLOC))
         gk = self.gk.numpy()
         for j, (loc, glo) in enumerate(self._gk_maps):
             kg[:, glo[:, None], glo[None, :]] += self.coef.s * gk[:, j][:, loc[:, None], loc[None, :]]
@@ -234,31 +253,43 @@ class StepJacobians:
     def at(self, rec) -> StepLinearization:
         """The step's Jacobians at a record of the converged step."""
         m, c = self.model, self.coef
-        s, h, nq = c.s, c.h, m.nq
+        nq = m.nq
         self._load(rec)
-        a_k, res0 = self._dense(m, s, s, 0.0, 0.0, h)
-        a_0, _ = self._dense(m, s, 0.0, 0.0, 0.0, h)
-        a_m, _ = self._dense(m, s, 0.0, s, 0.0, h)
-        a_c, _ = self._dense(m, s, 0.0, 0.0, s, h)
+        self._run_launches()
+        a_k, a_m, a_c = (x.numpy() for x in self.mats)
         kg, bq, gk = self._geometric()
         e_cfg = a_k[:, :, :nq] + kg
-        sm, sc = (a_m - a_0)[:, :, :nq], (a_c - a_0)[:, :, :nq]
-        wp.launch(sk.node_step_maps, dim=(m.batch, m.n_node),
-                  inputs=[wp.array(rec["xi"], dtype=wp.float64, device=m.device), wp.float64(1.0)],
-                  outputs=[self.tan, self.ad], device=m.device)
-        tan, ad = self.tan.numpy(), self.ad.numpy()
-        lin = StepLinearization(c, m.n_node, nq, None, e_cfg, sc, sm, tan, ad, None, None)
-        jw = np.empty((m.batch, m.n, m.n))
-        jw[:, :, :nq] = lin.apply_e(lin.apply_q(np.broadcast_to(np.eye(nq), (m.batch, nq, nq)).copy()))
-        jw[:, :, nq:] = a_k[:, :, nq:]
-        lin.jw = jw
-        lin.g_u = self.inputs.jacobian(s, gk, bq) if self.inputs.size else np.zeros((m.batch, m.n, 0))
-        lin.g_theta = self._param_residuals(res0, (s, s, 0.0, 0.0), h)
+        sm, sc = np.zeros_like(e_cfg), np.zeros_like(e_cfg)
+        sm[:, :nq], sc[:, :nq] = a_m[:, :nq, :nq], a_c[:, :nq, :nq]
+        lin = StepLinearization(c, m.n_node, nq, None, e_cfg, sc, sm, self.tan.numpy().copy(),
+                                self.ad.numpy().copy(), None, None)
+        lin.jw = self._iteration_matrix(lin, a_k)
+        lin.g_u = self.inputs.jacobian(c.s, gk, bq) if self.inputs.size else np.zeros((m.batch, m.n, 0))
+        res = [r.numpy() for r in self.res]
+        lin.g_theta = np.stack([r - res[0] for r in res[1:]], axis=2) if len(res) > 1 else \
+            np.zeros((m.batch, m.n, 0))
         return lin
+
+    def _iteration_matrix(self, lin, a_k):
+        """J_w = [E Q, Bc]: (K + K_g) T blockwise + gamma' s C + beta' s M, then the multiplier columns."""
+        m, c = self.model, self.coef
+        b, n, nn, nq = m.batch, m.n, m.n_node, m.nq
+        jw = np.empty((b, n, n))
+        ecn = lin.e_cfg[:, :, : 6 * nn].reshape(b, n, nn, 6).transpose(0, 2, 1, 3)
+        jw[:, :, : 6 * nn] = np.matmul(ecn, lin.tan).transpose(0, 2, 1, 3).reshape(b, n, 6 * nn)
+        jw[:, :, 6 * nn : nq] = lin.e_cfg[:, :, 6 * nn :]
+        jw[:, :, :nq] += c.gamma_p * lin.sc + c.beta_p * lin.sm
+        jw[:, :, nq:] = a_k[:, :, nq:]
+        return jw
 
     def initial(self, rec):
         """Sensitivity of the consistent initial accelerations (GeneralizedAlpha.initialize, Sec. 5.2) to theta:
         returns (A0 (B, n, n), dR0/dtheta (B, n, P)); [dvdot0; dlam0] = -A0^{-1} dR0/dtheta, a0 = vdot0."""
         self._load(rec)
-        a0, res0 = self._dense(self.model, 1.0, 0.0, 1.0, 0.0, 0.0, acc=1)
-        return a0, self._param_residuals(res0, (1.0, 0.0, 1.0, 0.0), 0.0, acc=1)
+        m = self.model
+        self._assemble(m, 1.0, 0.0, 1.0, 0.0, 0.0, self.mats[0], self.res[0], acc=1)
+        for k, mk in enumerate(self.params.shifted_models() if self.params is not None else []):
+            self._assemble(mk, 1.0, 0.0, 1.0, 0.0, 0.0, res_out=self.res[k + 1], acc=1)
+        res = [r.numpy() for r in self.res]
+        g = np.stack([r - res[0] for r in res[1:]], axis=2) if len(res) > 1 else np.zeros((m.batch, m.n, 0))
+        return self.mats[0].numpy().copy(), g
