@@ -8,8 +8,9 @@ from harness import Evaluator
 
 from flexwarp import se3np
 from flexwarp.builder import finalize_batch
-from flexwarp.derivatives import JointCoord, NodePoint, Param, Rollout, sensitivities
+from flexwarp.derivatives import JointCoord, NodePoint, Param, Rollout, sensitivities, static_sensitivity
 from flexwarp.derivatives.step_jacobians import StepCoefficients
+from flexwarp.solver import solve_static
 
 PARAMS = [Param.scale("elem_stiffness"), Param.scale("node_mass"), Param.scale("joint_damping")]
 
@@ -178,3 +179,33 @@ def test_design_parameter_against_rebuilt_scenes(device):
     fd_quality = rel_err(f1, f2)
     assert fd_quality < 1e-4 and np.abs(dy).max() > 1e-2
     assert min(rel_err(dy[..., 0], f1), rel_err(dy[..., 0], f2)) < max(1e-6, 3 * fd_quality)
+
+
+def test_static_start_sensitivity_against_resolved_equilibria(device):
+    """static_sensitivity of the arm's static equilibrium under gravity (elbow held) and the direct sensitivities
+    of a move that starts there (s0), against central differences of solve_static + the simulation per theta."""
+    b, hd = arm(drive_amplitude=1.0, drive_duration=0.3)
+    model, state = b.finalize(device=device)
+    params = [Param.scale("elem_stiffness"), Param.payload(hd.tip_node, tuple(hd.tip_offset))]
+    ro = Rollout(model, TIGHT, [NodePoint(hd.tip_node, tuple(hd.tip_offset))], params=params)
+
+    def static_state(th):
+        ro.pset.set(th[None])
+        st = state.copy()
+        solve_static(ro.model, st, hold="passive", tol=1e-14)
+        return st
+
+    st0 = static_state(np.zeros(2))
+    dx0, dys, ys = static_sensitivity(ro, st0, hold="passive")
+    assert abs(ys[0, 2]) > 1e-3  # the tip sags
+    _, dy, _ = sensitivities(ro, st0, steps=10, s0=dx0)
+    for k in range(2):
+        def static_tip(th):
+            return ro.outputs[0].value(ro.model, {"pose": static_state(th).pose.numpy()})
+
+        def moved_tip(th):
+            return ro.run(static_state(th), steps=10, theta=th[None])[0]
+        fd_s = central_fd(static_tip, np.zeros(2), k, 1e-4)
+        assert rel_err(dys[..., k], fd_s) < 1e-6
+        fd_m1, fd_m2 = (central_fd(moved_tip, np.zeros(2), k, e) for e in (1e-4, 1e-5))
+        assert min(rel_err(dy[..., k], fd_m1), rel_err(dy[..., k], fd_m2)) < max(1e-6, 3 * rel_err(fd_m1, fd_m2))

@@ -7,6 +7,7 @@ Trajectory sensitivities and adjoint gradients (docs/derivatives_adjoint.md):
   outputs         NodePoint, JointCoord, Velocity: outputs with their tangent Jacobians
   rollout         Rollout, Tape: the differentiable forward run (stored or checkpointed)
   sensitivities   sensitivities: forward (direct) sensitivities to parameters
+  static_sensitivity  static_sensitivity: dx/dtheta of a static equilibrium (a rollout's static start)
   adjoint         vjp, gradient: discrete adjoint, one transposed solve per step
   costs           TrackingCost, point_distance_cost
   torch_rollout   RolloutFunction, rollout_torch: torch.autograd.Function (imports torch lazily)
@@ -18,7 +19,9 @@ from flexwarp.derivatives.outputs import JointCoord, NodePoint, Velocity
 from flexwarp.derivatives.parameters import Param, ParamSet
 from flexwarp.derivatives.rollout import Rollout, Tape
 from flexwarp.derivatives.sensitivities import sensitivities
+from flexwarp.derivatives.static_sensitivity import static_sensitivity
 from flexwarp.derivatives.step_jacobians import StepJacobians, StepLinearization
 
 __all__ = ["gradient", "vjp", "TrackingCost", "point_distance_cost", "InputMap", "JointCoord", "NodePoint",
-           "Velocity", "Param", "ParamSet", "Rollout", "Tape", "sensitivities", "StepJacobians", "StepLinearization"]
+           "Velocity", "Param", "ParamSet", "Rollout", "Tape", "sensitivities", "StepJacobians", "StepLinearization",
+           "static_sensitivity"]

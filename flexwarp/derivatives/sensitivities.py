@@ -28,10 +28,11 @@ def initial_sensitivity(rollout: Rollout, init_rec) -> np.ndarray:
     return s0
 
 
-def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None = None):
+def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None = None, s0=None):
     """Outputs y (B, N, m) and their derivatives dy/dtheta (B, N, m, P) by the direct method, in one forward run.
 
-    Also returns dx_N/dtheta (B, nx, P), the final state's tangent sensitivity."""
+    s0: dx_0/dtheta (B, nx, P) of the initial state, e.g. static_sensitivity() of a static start (added to the
+    consistent initialisation's part). Also returns dx_N/dtheta (B, nx, P), the final state's tangent sensitivity."""
     if not rollout.n_params:
         raise InputError("sensitivities need at least one parameter (Rollout(..., params=[...]))")
     if u is None:
@@ -42,6 +43,8 @@ def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None
     m = rollout.model
     theta, base, init_rec = rollout._start(state, theta)
     sx = initial_sensitivity(rollout, init_rec)
+    if s0 is not None:
+        sx = sx + np.asarray(s0, float)
     nq, n_steps = m.nq, u.shape[1]
     y = np.zeros((m.batch, n_steps, rollout.n_outputs))
     dy = np.zeros((m.batch, n_steps, rollout.n_outputs, rollout.n_params))
