@@ -8,7 +8,7 @@ from harness import Evaluator
 
 from flexwarp import se3np
 from flexwarp.builder import finalize_batch
-from flexwarp.derivatives import JointCoord, NodePoint, Param, Rollout, sensitivities, static_sensitivity
+from flexwarp.derivatives import JointCoord, NodePoint, Param, Rollout, sensitivities, static_sensitivity, vjp
 from flexwarp.derivatives.step_jacobians import StepCoefficients
 from flexwarp.solver import solve_static
 
@@ -209,3 +209,8 @@ def test_static_start_sensitivity_against_resolved_equilibria(device):
         assert rel_err(dys[..., k], fd_s) < 1e-6
         fd_m1, fd_m2 = (central_fd(moved_tip, np.zeros(2), k, e) for e in (1e-4, 1e-5))
         assert min(rel_err(dy[..., k], fd_m1), rel_err(dy[..., k], fd_m2)) < max(1e-6, 3 * rel_err(fd_m1, fd_m2))
+    # the adjoint with the same static start: dJ/dtheta = gy . dy/dtheta
+    gy = np.random.default_rng(5).normal(size=dy.shape[:3])
+    _, tape = ro.run(st0, steps=10)
+    _, gth, _ = vjp(ro, tape, gy, s0=dx0)
+    np.testing.assert_allclose(gth, np.einsum("bnm,bnmp->bp", gy, dy), rtol=1e-10)

@@ -27,9 +27,10 @@ def _initial_vjp(rollout: Rollout, init_rec, mu) -> np.ndarray:
     return -np.einsum("bnp,bnk->bp", r0, lam)
 
 
-def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None):
+def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None, s0=None):
     """Backward pass: gy = dJ/dy (B, N, m) of a scalar J -> (dJ/du (B, N, nu), dJ/dtheta (B, P), dJ/dx_0 (B, nx)).
-    mu_final (B, nx) adds a terminal cost's gradient in the state tangent of x_N."""
+    mu_final (B, nx) adds a terminal cost's gradient in the state tangent of x_N; s0 = dx_0/dtheta (B, nx, P) of
+    the initial state (static_sensitivity) adds s0^T dJ/dx_0."""
     m = rollout.model
     gy = np.asarray(gy, float)
     n_steps = tape.inputs.shape[1]
@@ -55,13 +56,15 @@ def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None):
     mu = mu[:, :, 0]
     if tape.init_record is not None and rollout.n_params:
         gth += _initial_vjp(rollout, tape.init_record, mu)
+    if s0 is not None:
+        gth += np.einsum("bxp,bx->bp", np.asarray(s0, float), mu)
     return gu, gth, mu
 
 
-def gradient(rollout: Rollout, state, cost, u=None, theta=None, steps: int | None = None):
-    """J and its gradients for a cost of the outputs: cost(y) -> (J (B,), dJ/dy (B, N, m)) (costs.py).
-    Returns (J (B,), dJ/du (B, N, nu), dJ/dtheta (B, P), y)."""
+def gradient(rollout: Rollout, state, cost, u=None, theta=None, steps: int | None = None, s0=None):
+    """J and its gradients for a cost of the outputs: cost(y) -> (J (B,), dJ/dy (B, N, m)) (costs.py); s0 as in
+    vjp. Returns (J (B,), dJ/du (B, N, nu), dJ/dtheta (B, P), y)."""
     y, tape = rollout.run(state, u, theta, steps)
     j, gy = cost(y)
-    gu, gth, _ = vjp(rollout, tape, gy)
+    gu, gth, _ = vjp(rollout, tape, gy, s0=s0)
     return j, gu, gth, y
