@@ -27,3 +27,8 @@ except _NotInstalled:  # a source tree that was not installed
 __all__ = ["Drive", "SceneBuilder", "finalize_batch", "InputError", "Model", "State", "Material", "Section",
            "GeneralizedAlpha", "SolverOptions", "solve_static", "JointType", "DriveKind", "Status", "parse_label",
            "__version__"]
+
+# ---- issue 14: derivatives (linearisation and modes) ----
+from flexwarp.derivatives import Linearization, Modes, linearize, modes  # noqa: E402
+
+__all__ += ["linearize", "Linearization", "modes", "Modes"]

@@ -25,6 +25,7 @@ from flexwarp.errors import InputError
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 COMMAND_MODULES = ("two_link", "run", "plot", "sweep", "advise")
+COMMAND_MODULES += ("modes",)  # issue 14 (derivatives)
 """Modules of flexwarp.cli, one per command, in the order of `flexwarp --help`."""
 
 

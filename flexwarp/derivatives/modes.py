@@ -6,10 +6,12 @@ the symmetric generalized eigenproblem
 
     (N^T K N) y = omega^2 (N^T M N) y
 
-(K and M symmetrised; their asymmetry is reported: K is symmetric at an equilibrium). Eigenvalues with
-|omega^2| <= rigid_tol max |omega^2| are rigid-body (zero-frequency) modes: counted in n_rigid and left out of
-the listed modes unless include_rigid. A negative omega^2 (an unstable equilibrium) is listed as a negative
-frequency -sqrt(-omega^2) / (2 pi).
+(K and M symmetrised; their asymmetry is reported: K is symmetric at an equilibrium). The lowest eigenpairs are
+refined by a shift-invert solve, M y = mu (K + sigma M) y with sigma at the scale of the wanted omega^2: the direct
+solve's round-off is eps max|omega^2|, and the tiny rotary inertia of slender beam nodes puts the largest
+omega^2 some 1e13 above the lowest. |omega^2| <= rigid_tol sigma marks a rigid-body (zero-frequency) mode:
+counted in n_rigid and left out of the listed modes unless include_rigid. A negative omega^2 (an unstable
+equilibrium) is listed as a negative frequency -sqrt(-omega^2) / (2 pi).
 """
 from __future__ import annotations
 
@@ -22,8 +24,9 @@ from flexwarp.derivatives.linearize import Linearization, linearize
 from flexwarp.errors import InputError
 from flexwarp.model import Model, State
 
-RIGID_TOL = 1e-12
-"""|omega^2| below this fraction of the largest |omega^2| counts as a rigid-body mode."""
+RIGID_TOL = 1e-9
+"""|omega^2| <= RIGID_TOL sigma (sigma: the shift, at the scale of the listed modes' omega^2) is a rigid-body mode
+(round-off leaves rigid modes near 1e-15 sigma)."""
 
 
 @dataclass
@@ -74,6 +77,39 @@ class Modes:
         return "\n".join(lines)
 
 
+def _generalized_eigh(kr, mr):
+    """All eigenpairs of kr y = w2 mr y, y^T mr y = 1 (eig where mr is singular: infinite eigenvalues dropped)."""
+    try:
+        return scipy.linalg.eigh(kr, mr)
+    except np.linalg.LinAlgError:
+        w2, y = scipy.linalg.eig(kr, mr)
+        keep = np.isfinite(w2)
+        w2, y = w2[keep].real, y[:, keep].real
+        y = y / np.sqrt(np.einsum("ik,ij,jk->k", y, mr, y))
+        order = np.argsort(w2)
+        return w2[order], y[:, order]
+
+
+def _shift_invert(kr, mr, w2, count):
+    """Refines the lowest eigenpairs: mr y = mu (kr + sigma mr) y, w2 = 1/mu - sigma, with sigma at the scale of
+    the wanted modes (the direct problem's round-off is eps max|w2|, some 1e13 above the lowest w2 of a slender
+    beam with lumped rotary inertia). Returns (w2, y, sigma), or the direct ones where kr + sigma mr is not SPD."""
+    low = np.abs(w2[: count + 6])
+    sigma = max(float(low.max()) if low.size else 0.0, 2.0 * max(0.0, -float(w2.min(initial=0.0))), 1e-300)
+    try:
+        mu, y = scipy.linalg.eigh(mr, kr + sigma * mr)
+    except np.linalg.LinAlgError:
+        return w2, _mass_normalised(_generalized_eigh(kr, mr)[1], mr), sigma
+    mu, y = mu[::-1], y[:, ::-1]  # largest mu = lowest w2
+    keep = mu > 0
+    w2r = 1.0 / mu[keep] - sigma
+    return w2r, _mass_normalised(y[:, keep], mr), sigma
+
+
+def _mass_normalised(y, mr):
+    return y / np.sqrt(np.abs(np.einsum("ik,ij,jk->k", y, mr, y)))
+
+
 def _instance_modes(mass, stiff, jac, count, include_rigid, rigid_tol):
     """(omega2 (k,), shapes (nq, k), rigid (k,), n_rigid, n_dof, asymmetry) of one instance."""
     nq = mass.shape[0]
@@ -81,17 +117,11 @@ def _instance_modes(mass, stiff, jac, count, include_rigid, rigid_tol):
     kr, mr = basis.T @ stiff @ basis, basis.T @ mass @ basis
     asym = np.linalg.norm(kr - kr.T) / max(np.linalg.norm(kr), 1e-300)
     kr, mr = 0.5 * (kr + kr.T), 0.5 * (mr + mr.T)
-    try:
-        w2, y = scipy.linalg.eigh(kr, mr)
-    except np.linalg.LinAlgError:  # a massless motion: drop its infinite eigenvalue
-        w2, y = scipy.linalg.eig(kr, mr)
-        keep = np.isfinite(w2)
-        w2, y = w2[keep].real, y[:, keep].real
-        y = y / np.sqrt(np.einsum("ik,ij,jk->k", y, mr, y))
-        order = np.argsort(w2)
-        w2, y = w2[order], y[:, order]
-    scale = np.abs(w2).max() if w2.size else 0.0
-    rigid = np.abs(w2) <= rigid_tol * scale
+    w2, y = _generalized_eigh(kr, mr)
+    w2, y, sigma = _shift_invert(kr, mr, w2, count)
+    order = np.argsort(w2)
+    w2, y = w2[order], y[:, order]
+    rigid = np.abs(w2) <= rigid_tol * sigma
     sel = np.arange(w2.size) if include_rigid else np.flatnonzero(~rigid)
     sel = sel[:count]
     om = np.full(count, np.nan)
