@@ -112,3 +112,34 @@ def test_heterogeneous_batch_matches_each_instance(rng, device):
         one = linearize(m1, s1)
         for name in ("M", "C", "K", "B", "residual"):
             np.testing.assert_allclose(getattr(lin, name)[i], getattr(one, name)[0], rtol=0, atol=1e-9)
+
+
+def test_tendon_and_rest_strain_input_matrices(rng, device):
+    """F_tendon and F_strain against central differences of the assembled residual in the tension (about 3 N) and
+    the rest-strain inputs, at a random pose of a clamped beam with a tendon and curvature inputs."""
+    b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    beam = b.add_beam((0, 0, 0), (0.4, 0.0, 0.0), 3, Section.circle(0.02), Material(E=1e6, nu=0.45, rho=1100.0))
+    b.add_joint("rigid", None, beam.first, position=(0, 0, 0))
+    b.add_tendon(beam, offset=(0.0, 0.006), tension=3.0)
+    b.add_rest_strain(beam, components=("kappa_y", "kappa_z"))
+    model, state = b.finalize(device=device)
+    pose, q = jittered_state(b, model, rng, pose_scale=0.01, rot_scale=0.1)
+    state.pose.assign(pose[None])
+    state.strain_input.assign(rng.normal(size=(1, model.n_strain_input)))
+    lin = linearize(model, state)
+    ev = Evaluator(model, state)
+    nq, z = model.nq, np.zeros(model.nq)
+    for name, mat in (("tendon_tension", lin.F_tendon), ("strain_input", lin.F_strain)):
+        base = getattr(state, name).numpy().copy()
+        assert mat.shape == (1, nq, base.shape[1])
+        for c in range(base.shape[1]):
+            rs = []
+            for sgn in (1.0, -1.0):
+                u = base.copy()
+                u[0, c] += sgn * 1e-3
+                getattr(state, name).assign(u)
+                rs.append(ev.eval(pose, q, z, z, np.zeros(model.nc), (1.0, 1.0, 0.0, 0.0))[0][:nq])
+            getattr(state, name).assign(base)
+            fd = -(rs[0] - rs[1]) / 2e-3
+            assert np.abs(fd).max() > 1e-3
+            np.testing.assert_allclose(mat[0, :, c], fd, atol=1e-8 * np.abs(fd).max())

@@ -52,6 +52,9 @@ class Linearization:
       F_joint: input matrix of the passive joint forces State.joint_force, (B, nq, njc).
       G_drive: input matrix of the target-drive coordinates State.drive_target[..., 0], (B, nc, nt).
       drive_coords: (joint, coordinate) of each column of G_drive, (nt, 2) int.
+      F_tendon: input matrix of the tendon tensions State.tendon_tension [1/m, -] (about tensions >= 0),
+        (B, nq, n_tendon).
+      F_strain: input matrix of the rest-strain inputs State.strain_input [N, N m], (B, nq, n_strain_input).
       residual: r at the state [N, N m], (B, nq) (zero at an equilibrium or on a converged trajectory).
       phi: Phi at the state, (B, nc).
       lam: multipliers at the state [N, N m], (B, nc).
@@ -66,6 +69,8 @@ class Linearization:
     F_joint: np.ndarray
     G_drive: np.ndarray
     drive_coords: np.ndarray
+    F_tendon: np.ndarray
+    F_strain: np.ndarray
     residual: np.ndarray
     phi: np.ndarray
     lam: np.ndarray
@@ -192,6 +197,28 @@ def _input_matrices(probe: _Probe, step):
     return f_joint, g_drive, np.array(coords, dtype=np.int64).reshape(-1, 2)
 
 
+def _actuation_matrices(probe: _Probe):
+    """F_tendon (B, nq, n_tendon) and F_strain (B, nq, n_strain_input): -dr/du of the tendon tensions and rest-strain
+    inputs (issue 13). r is linear in both (a tension acts through a fixed length gradient; an input shifts the
+    reference strain), so a unit forward difference is exact up to round-off; forward, because a negative tension
+    reads as zero."""
+    m, st = probe.model, probe.state
+    out = []
+    for field, count in (("tendon_tension", m.n_tendon), ("strain_input", m.n_strain_input)):
+        mat = np.zeros((m.batch, m.nq, count))
+        if count:
+            work = st.copy()
+            base = getattr(st, field).numpy().copy()
+            r0 = probe.eval()[:, : m.nq]
+            for c in range(count):
+                u = base.copy()
+                u[:, c] += 1.0
+                getattr(work, field).assign(u)
+                mat[:, :, c] = -(probe.eval(state=work)[:, : m.nq] - r0)
+        out.append(mat)
+    return out
+
+
 def unknown_labels(model: Model) -> list:
     """Names of the nq unknowns: "<node>.ux", ".uy", ".uz", ".rx", ".ry", ".rz", then "<joint>.q<c>"."""
     nodes = model.names.get("nodes", [f"node{i}" for i in range(model.n_node)])
@@ -217,7 +244,9 @@ def linearize(model: Model, state: State, fd_step: float = FD_STEP) -> Lineariza
     _, mat_c = probe.eval((1.0, 0.0, 0.0, 1.0), matrix=True)
     stiffness = mat_k[:, :nq, :nq] + _omitted_stiffness(probe, fd_step)
     f_joint, g_drive, coords = _input_matrices(probe, fd_step)
+    f_tendon, f_strain = _actuation_matrices(probe)
     return Linearization(
         M=mat_m[:, :nq, :nq], C=mat_c[:, :nq, :nq], K=stiffness, B=mat_k[:, nq:, :nq], F_joint=f_joint,
-        G_drive=g_drive, drive_coords=coords, residual=res[:, :nq], phi=res[:, nq:],
+        G_drive=g_drive, drive_coords=coords, F_tendon=f_tendon, F_strain=f_strain, residual=res[:, :nq],
+        phi=res[:, nq:],
         lam=state.lam.numpy()[:, : model.nc].copy(), labels=unknown_labels(model), fd_step=fd_step)
