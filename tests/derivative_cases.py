@@ -78,3 +78,17 @@ def col_err(a, ref, floor=1e-6):
     scale = np.max(np.abs(ref), axis=0)
     scale = np.maximum(scale, floor * max(scale.max(), 1e-300))
     return float(np.max(np.max(np.abs(a - ref), axis=0) / scale))
+
+
+def tendon_arm(n_elem=3):
+    """A soft silicone cantilever (rigid clamp) under gravity with two tendons (a straight one to the tip, one to
+    the first element's end) and a rest-curvature input on the last element: the tendon-driven soft arm."""
+    from flexwarp.sections import Material
+    silicone, rod = Material(E=1.0e6, nu=0.45, rho=1100.0), Section.circle(0.02)
+    b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    beam = b.add_beam((0, 0, 0), (0.3, 0, 0), n_elem, rod, silicone, name="arm")
+    b.add_joint("rigid", None, beam.first)
+    b.add_tendon(beam, offset=(0.0, 0.008), tension=1.0, name="upper")
+    b.add_tendon(beam, offset=(0.006, 0.0), end=beam.nodes[1], tension=0.5, name="side")
+    b.add_rest_strain(beam, components=("kappa_y",), elements=[n_elem - 1])
+    return b, beam

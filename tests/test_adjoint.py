@@ -2,7 +2,7 @@
 joint forces, drive targets, parameters), against the forward sensitivities, with checkpointing, and per instance
 of a heterogeneous batch (docs/derivatives_adjoint.md)."""
 import numpy as np
-from derivative_cases import TIGHT, arm, central_fd, crank_targets, four_bar, rel_err
+from derivative_cases import TIGHT, arm, central_fd, crank_targets, four_bar, rel_err, tendon_arm
 
 from flexwarp.builder import finalize_batch
 from flexwarp.derivatives import (
@@ -126,3 +126,19 @@ def test_tracking_cost_gradient():
     for idx in [(0, 0, 1), (1, 3, 3), (1, 2, 0), (0, 3, 1)]:
         fd = central_fd(lambda yy, i=idx[0]: cost(yy)[0][i], y, idx, 1e-6)
         assert abs(fd - gy[idx]) < 1e-8
+
+
+def test_tendon_and_rest_strain_inputs_tendon_driven_soft_arm(device):
+    """A tendon-driven soft arm (two tendons and a rest-curvature input): dJ/du_n of every step's tensions and
+    curvature input, and dJ/dtheta, against central differences of the full simulation."""
+    b, beam = tendon_arm()
+    model, state = b.finalize(device=device)
+    ro = Rollout(model, TIGHT, [NodePoint(beam.last)], params=[Param.scale("elem_stiffness")], initialize=True)
+    assert ro.n_inputs == 3  # two tensions, one curvature input (the clamp has no coordinates)
+    n = 8
+    u0 = ro.default_inputs(state, n) + np.array([0.5, 0.2, 0.3])
+    cost = point_distance_cost((0.28, 0.0, 0.02))
+    j, gu, gth, _ = gradient(ro, state, cost, u0)
+    assert np.abs(gu[..., :2]).max() > 1e-6 and np.abs(gu[..., 2]).max() > 1e-6
+    check_gradient(lambda uu: cost(ro.run(state, uu[None])[0])[0][0], gu[0], u0[0], eps=(1e-3, 1e-4))
+    check_gradient(lambda th: cost(ro.run(state, u0, th[None])[0])[0][0], gth[0], np.zeros(1))

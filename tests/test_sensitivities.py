@@ -3,7 +3,7 @@ central differences of the full simulation): two-link FF arm, four-bar with a fl
 batch (docs/derivatives_adjoint.md)."""
 import numpy as np
 import pytest
-from derivative_cases import TIGHT, arm, central_fd, col_err, crank_targets, four_bar, rel_err
+from derivative_cases import TIGHT, arm, central_fd, col_err, crank_targets, four_bar, rel_err, tendon_arm
 from harness import Evaluator
 
 from flexwarp import se3np
@@ -39,17 +39,20 @@ def perturbed_previous(rec_n, d, nq, nn):
     return r
 
 
-@pytest.mark.parametrize("scene", ["arm", "four_bar"])
+@pytest.mark.parametrize("scene", ["arm", "four_bar", "tendon_arm"])
 def test_step_jacobians_match_residual_differences(scene, device):
     """J_w (the exact iteration matrix, with the joints' geometric stiffness), dG/dx_n = E P, dG/du and dG/dtheta
     of one converged step against central differences of the step residual G."""
     if scene == "arm":
         b, hd = arm()
         outputs, forces, targets, u = [NodePoint(hd.tip_node)], "all", None, None
-    else:
+    elif scene == "four_bar":
         b, cp = four_bar()
         outputs, forces, targets = [NodePoint(cp.nodes[1])], None, "all"
         u = crank_targets(1, 6)
+    else:
+        b, beam = tendon_arm()
+        outputs, forces, targets, u = [NodePoint(beam.last)], None, None, None
     model, state = b.finalize(device=device)
     ro = Rollout(model, TIGHT, outputs, params=PARAMS, forces=forces, targets=targets)
     _, tape = ro.run(state, u, steps=6)
@@ -62,6 +65,8 @@ def test_step_jacobians_match_residual_differences(scene, device):
     ev.state.time.assign(rec1["time"])
     ev.state.joint_force.assign(rec1["joint_force"])
     ev.state.drive_target.assign(rec1["drive_target"])
+    for f in ("tendon_tension", "strain_input"):
+        getattr(ev.state, f).assign(rec1[f])
     w0, y0 = rec1["xi"][0], coef.s * rec1["lam"][0]
 
     def g_of_wy(z):
@@ -83,15 +88,15 @@ def test_step_jacobians_match_residual_differences(scene, device):
     fd_x = np.stack([central_fd(g_of_x, np.zeros(nx), c, 1e-5) for c in range(nx)], axis=1)
     gx, _, _ = lin.dense()
     assert col_err(gx[0], fd_x) < 1e-7
-    gu_fd = []
+    gu_fd, u_rec = [], ro.inputs.current(ev.state)
     for k in range(ro.n_inputs):
         def g_of_u(uu, k=k):
             ro.inputs.apply(ev.state, uu[None], rec1["joint_force"], rec1["drive_target"])
             return g_of_wy(z0)
         gu_fd.append(central_fd(g_of_u, ro.inputs.current(ev.state)[0], k, 1e-4))
     assert col_err(lin.g_u[0], np.stack(gu_fd, axis=1)) < 1e-7
-    ev.state.joint_force.assign(rec1["joint_force"])
-    ev.state.drive_target.assign(rec1["drive_target"])
+    ro.inputs.apply(ev.state, u_rec, rec1["joint_force"], rec1["drive_target"])
+
     def g_of_theta(th):  # G is linear in theta: a large step is exact up to round-off
         ro.pset.set(th[None])
         return g_of_wy(z0)

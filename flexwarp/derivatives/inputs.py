@@ -1,7 +1,10 @@
 """Per-step inputs of a differentiated rollout (docs/derivatives_adjoint.md §2): applied forces on passive joint
-coordinates (State.joint_force) and position targets of coordinates driven by kind "target" (State.drive_target q).
+coordinates (State.joint_force), position targets of coordinates driven by kind "target" (State.drive_target q),
+tendon tensions (State.tendon_tension) and rest-strain inputs (State.strain_input; flexwarp.actuation).
 
-u_n (B, nu) = (joint forces of `forces`, targets of `targets`) holds during step n -> n+1 (the residual at t_{n+1}).
+u_n (B, nu) = (joint forces of `forces`, targets of `targets`, tensions of `tendons`, inputs of `strains`) holds
+during step n -> n+1 (the residual at t_{n+1}). The residual is linear in tensions and rest-strain inputs: their
+columns of dG/du are residual differences (step_jacobians.py), the others are written here.
 """
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ class InputMap:
     targets: (joint, coordinate) pairs of joints driven by kind "target", or "all" (default) or None.
     """
 
-    def __init__(self, model, forces="all", targets="all"):
+    def __init__(self, model, forces="all", targets="all", tendons="all", strains="all"):
         drv = model.joint_drive.numpy()[: model.n_joint]
         nco = model.joint_ncoord.numpy()[: model.n_joint]
         if forces == "all":
@@ -35,11 +38,28 @@ class InputMap:
         for t in self.targets:
             if t not in tgt_all:
                 raise InputError(f"input targets: {t} is not a coordinate of a joint driven by kind 'target'")
+        self.tendons = self._indices("tendons", tendons, getattr(model, "n_tendon", 0))
+        self.strains = self._indices("strains", strains, getattr(model, "n_strain_input", 0))
         self.model = model
-        self.size = len(self.forces) + len(self.targets)
+        self.size = len(self.forces) + len(self.targets) + len(self.tendons) + len(self.strains)
 
-    def apply(self, state, u, base_force, base_target):
-        """Writes u (B, nu) into state.joint_force and state.drive_target (starting from the base arrays)."""
+    @staticmethod
+    def _indices(what, sel, count):
+        idx = np.arange(count) if sel == "all" else np.asarray(sel if sel is not None else [], int)
+        if np.any((idx < 0) | (idx >= count)):
+            raise InputError(f"input {what}: indices must be in [0, {count}), got {idx.tolist()}")
+        return idx
+
+    def linear_columns(self):
+        """(state field, index, column of u) of the inputs the residual is linear in (tendons, strain inputs)."""
+        c0 = len(self.forces) + len(self.targets)
+        cols = [("tendon_tension", int(i), c0 + k) for k, i in enumerate(self.tendons)]
+        c1 = c0 + len(self.tendons)
+        return cols + [("strain_input", int(i), c1 + k) for k, i in enumerate(self.strains)]
+
+    def apply(self, state, u, base_force, base_target, base=None):
+        """Writes u (B, nu) into state.joint_force and state.drive_target (starting from the base arrays), and the
+        tendon / strain columns into state.tendon_tension / strain_input (starting from base[field])."""
         jf = base_force.copy()
         dt = base_target.copy()
         nf = len(self.forces)
@@ -52,12 +72,21 @@ class InputMap:
             state.joint_force.assign(wp.array(jf, dtype=wp.float64, device=dev))
         if self.targets:
             state.drive_target.assign(wp.array(dt, dtype=wp.vec3d, device=dev))
+        lin = self.linear_columns()
+        for field in ("tendon_tension", "strain_input"):
+            cols = [(i, c) for f, i, c in lin if f == field]
+            if cols:
+                arr = (base[field] if base is not None else getattr(state, field).numpy()).copy()
+                for i, c in cols:
+                    arr[:, i] = u[:, c]
+                getattr(state, field).assign(wp.array(arr, dtype=wp.float64, device=dev))
 
     def current(self, state) -> np.ndarray:
         """u (B, nu) read back from a state."""
         jf = state.joint_force.numpy()
         dt = state.drive_target.numpy()
         cols = [jf[:, self.forces]] + [dt[:, 3 * j + c, 0:1] for j, c in self.targets]
+        cols += [getattr(state, f).numpy()[:, i : i + 1] for f, i, _ in self.linear_columns()]
         return np.concatenate(cols, axis=1) if self.size else np.zeros((jf.shape[0], 0))
 
     def jacobian(self, s, gk, bq) -> np.ndarray:

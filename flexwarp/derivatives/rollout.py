@@ -38,7 +38,8 @@ class Rollout:
     """Differentiable rollout of a batched model.
 
     rollout = Rollout(model, options, outputs=[NodePoint(tip, offset)], params=[Param.scale("elem_stiffness")],
-                      forces="all", targets="all", initialize=False, checkpoint=None)
+                      forces="all", targets="all", initialize=False, checkpoint=None, tendons="all",
+                      strains="all")
     y, tape = rollout.run(state, u, theta)      # u (B, N, nu), theta (B, P) -> y (B, N, m) after steps 1..N
 
     state is the initial State (not modified; consistent accelerations unless initialize=True, which calls
@@ -48,14 +49,14 @@ class Rollout:
     """
 
     def __init__(self, model: Model, options: SolverOptions, outputs=(), params=(), forces="all", targets="all",
-                 initialize: bool = False, checkpoint: int | None = None):
+                 initialize: bool = False, checkpoint: int | None = None, tendons="all", strains="all"):
         if checkpoint is not None and not (isinstance(checkpoint, int) and checkpoint >= 1):
             raise InputError(f"checkpoint must be None or an integer >= 1, got {checkpoint!r}")
         self.pset = ParamSet(model, params)
         self.model = self.pset.model
         self.options = options
         self.outputs = list(outputs)
-        self.inputs = InputMap(self.model, forces, targets)
+        self.inputs = InputMap(self.model, forces, targets, tendons, strains)
         self.initialize = initialize
         self.checkpoint = checkpoint
         self.sim = GeneralizedAlpha(self.model, options)
@@ -95,6 +96,8 @@ class Rollout:
         rec["joint_force"] = w.joint_force.numpy().copy()
         rec["drive_target"] = w.drive_target.numpy().copy()
         rec["load_factor"] = base["load_factor"]
+        for k in ("tendon_tension", "strain_input"):
+            rec[k] = getattr(w, k).numpy().copy()
         return rec
 
     def _start(self, state: State, theta):
@@ -115,13 +118,13 @@ class Rollout:
     def _init_record(self):
         w = self.work
         rec = {k: getattr(w, k).numpy().copy() for k in STATE_KEYS}
-        for k in ("time", "joint_force", "drive_target", "load_factor"):
+        for k in ("time", "joint_force", "drive_target", "load_factor", "tendon_tension", "strain_input"):
             rec[k] = getattr(w, k).numpy().copy()
         return rec
 
     def step(self, n, u_n, base) -> dict:
         """Applies u_n (B, nu), advances one step and returns its record."""
-        self.inputs.apply(self.work, u_n, base["joint_force"], base["drive_target"])
+        self.inputs.apply(self.work, u_n, base["joint_force"], base["drive_target"], base)
         t = self.work.time.numpy().copy()
         self.sim.step(self.work)
         self._check(n)

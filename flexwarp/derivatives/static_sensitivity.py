@@ -22,7 +22,8 @@ from flexwarp.solver.static import held_coordinates
 def _static_system(rollout: Rollout, state):
     """The static tangent (B, n, n) with K_g and dR/dtheta (B, n, P) at `state` (in the rollout's model)."""
     jac, m = rollout.jac, rollout.model
-    rec = {k: getattr(state, k).numpy() for k in STATE_KEYS + ("time", "joint_force", "drive_target", "load_factor")}
+    rec = {k: getattr(state, k).numpy() for k in STATE_KEYS + ("time", "joint_force", "drive_target", "load_factor",
+                                                   "tendon_tension", "strain_input")}
     rec["v"] = np.zeros_like(rec["v"])
     rec["vdot"] = np.zeros_like(rec["vdot"])
     jac._load(rec)

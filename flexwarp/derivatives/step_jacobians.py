@@ -16,6 +16,8 @@ K_g from kernels.step_derivatives; G_theta as residual differences (parameters.p
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import warp as wp
 
@@ -167,6 +169,9 @@ class StepJacobians:
         self.mats = [wp.zeros((b, model.n, model.n), dtype=wp.float64, device=dev) for _ in range(3)]
         n_par = params.count if params is not None else 0
         self.res = [wp.zeros((b, model.n), dtype=wp.float64, device=dev) for _ in range(1 + n_par)]
+        lin_cols = inputs.linear_columns()
+        self.res_u = [wp.zeros((b, model.n), dtype=wp.float64, device=dev) for _ in lin_cols]
+        self.st_u = [dataclasses.replace(self.st, **{f: wp.clone(getattr(self.st, f))}) for f, _, _ in lin_cols]
         self.use_graphs = options.use_graphs
         self._graph = None
         self._gk_maps = self._joint_index_maps()
@@ -195,12 +200,19 @@ class StepJacobians:
                           (st.time, "time"), (st.joint_force, "joint_force"), (st.drive_target, "drive_target"),
                           (st.load_factor, "load_factor")):
             arr.assign(np.ascontiguousarray(rec[name]))
+        for f in ("tendon_tension", "strain_input"):
+            if f in rec:
+                getattr(st, f).assign(np.ascontiguousarray(rec[f]))
+        for (f, i, _), su in zip(self.inputs.linear_columns(), self.st_u):
+            a = np.array(rec[f] if f in rec else getattr(st, f).numpy(), float)
+            a[:, i] += 1.0  # the residual is linear in the input: G(u + e_i) - G(u) = dG/du_i
+            getattr(su, f).assign(a)
         if "xi" in rec:
             self.xi.assign(np.ascontiguousarray(rec["xi"]))
 
-    def _assemble(self, model, res, k, m, c, toff, mat_out=None, res_out=None, acc=0):
+    def _assemble(self, model, res, k, m, c, toff, mat_out=None, res_out=None, acc=0, state=None):
         ws = self.ws
-        assemble(model, ws, self.st, ws.pose, ws.identity_tan, ws.q, ws.v, ws.vdot, ws.lam, res, k, m, c,
+        assemble(model, ws, state or self.st, ws.pose, ws.identity_tan, ws.q, ws.v, ws.vdot, ws.lam, res, k, m, c,
                  time_offset=toff, acc_level=acc)
         if mat_out is not None:
             wp.copy(mat_out, dense_matrix(model, ws))
@@ -218,6 +230,8 @@ class StepJacobians:
         self._assemble(m, 0.0, 0.0, 0.0, s, h, self.mats[2])
         for k, mk in enumerate(self.params.shifted_models() if self.params is not None else []):
             self._assemble(mk, s, s, 0.0, 0.0, h, res_out=self.res[k + 1])
+        for su, ru in zip(self.st_u, self.res_u):
+            self._assemble(m, s, s, 0.0, 0.0, h, res_out=ru, state=su)
         if m.n_joint:
             wp.launch(sk.joint_geometric_stiffness, dim=(m.n_joint, m.batch),
                       inputs=[m.joint_parent, m.joint_child, m.joint_ncoord, m.joint_coord_adr, m.joint_drive,
@@ -266,6 +280,8 @@ class StepJacobians:
         lin.jw = self._iteration_matrix(lin, a_k)
         lin.g_u = self.inputs.jacobian(c.s, gk, bq) if self.inputs.size else np.zeros((m.batch, m.n, 0))
         res = [r.numpy() for r in self.res]
+        for (_, _, col), ru in zip(self.inputs.linear_columns(), self.res_u):
+            lin.g_u[:, :, col] = ru.numpy() - res[0]
         lin.g_theta = np.stack([r - res[0] for r in res[1:]], axis=2) if len(res) > 1 else \
             np.zeros((m.batch, m.n, 0))
         return lin
