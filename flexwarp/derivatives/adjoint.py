@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexwarp.derivatives.blas import single_thread_blas
 from flexwarp.derivatives.outputs import output_jacobian, state_size
 from flexwarp.derivatives.rollout import Rollout, Tape
 from flexwarp.errors import InputError
@@ -27,6 +28,7 @@ def _initial_vjp(rollout: Rollout, init_rec, mu) -> np.ndarray:
     return -np.einsum("bnp,bnk->bp", r0, lam)
 
 
+@single_thread_blas()
 def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None, s0=None):
     """Backward pass: gy = dJ/dy (B, N, m) of a scalar J -> (dJ/du (B, N, nu), dJ/dtheta (B, P), dJ/dx_0 (B, nx)).
     mu_final (B, nx) adds a terminal cost's gradient in the state tangent of x_N; s0 = dx_0/dtheta (B, nx, P) of

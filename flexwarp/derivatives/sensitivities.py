@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexwarp.derivatives.blas import single_thread_blas
 from flexwarp.derivatives.outputs import output_jacobian, output_values, state_size
 from flexwarp.derivatives.rollout import Rollout
 from flexwarp.errors import InputError
@@ -28,6 +29,7 @@ def initial_sensitivity(rollout: Rollout, init_rec) -> np.ndarray:
     return s0
 
 
+@single_thread_blas()
 def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None = None, s0=None):
     """Outputs y (B, N, m) and their derivatives dy/dtheta (B, N, m, P) by the direct method, in one forward run.
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from flexwarp.derivatives.blas import single_thread_blas
 from flexwarp.derivatives.outputs import output_jacobian, output_values, state_size
 from flexwarp.derivatives.rollout import STATE_KEYS, Rollout
 from flexwarp.kernels import step_derivatives as sk
@@ -46,6 +47,7 @@ def _static_system(rollout: Rollout, state):
     return mat, g
 
 
+@single_thread_blas()
 def static_sensitivity(rollout: Rollout, state, hold=None):
     """dx/dtheta (B, nx, P) of the static equilibrium `state` (solved with solve_static on rollout.model at the
     rollout's theta, same `hold`): configuration part only (v, vdot, a stay zero), and dy/dtheta (B, m, P) of the
