@@ -2,6 +2,7 @@
 joint forces, drive targets, parameters), against the forward sensitivities, with checkpointing, and per instance
 of a heterogeneous batch (docs/derivatives_adjoint.md)."""
 import numpy as np
+import pytest
 from derivative_cases import TIGHT, arm, central_fd, crank_targets, four_bar, rel_err, tendon_arm
 
 from flexwarp.builder import finalize_batch
@@ -142,3 +143,27 @@ def test_tendon_and_rest_strain_inputs_tendon_driven_soft_arm(device):
     assert np.abs(gu[..., :2]).max() > 1e-6 and np.abs(gu[..., 2]).max() > 1e-6
     check_gradient(lambda uu: cost(ro.run(state, uu[None])[0])[0][0], gu[0], u0[0], eps=(1e-3, 1e-4))
     check_gradient(lambda th: cost(ro.run(state, u0, th[None])[0])[0][0], gth[0], np.zeros(1))
+
+
+def test_bad_input_is_refused_with_one_line(device):
+    """Wrong shapes, unknown fields and inputs that do not exist are InputErrors with one line."""
+    from flexwarp.errors import InputError
+    b, hd = arm()
+    model, state = b.finalize(device=device)
+    ro = Rollout(model, TIGHT, [NodePoint(hd.tip_node)])
+    cases = [
+        (lambda: ro.run(state, np.zeros((1, 3, 2))), "inputs must have shape"),
+        (lambda: ro.run(state), "needs inputs"),
+        (lambda: Rollout(model, TIGHT, params=[Param.scale("elem_length")]), "parameter field"),
+        (lambda: Rollout(model, TIGHT, params=[Param.scale("node_mass"), Param.scale("node_mass")]), "unique"),
+        (lambda: Rollout(model, TIGHT, targets=[(0, 0)]), "not a coordinate of a joint driven"),
+        (lambda: Rollout(model, TIGHT, forces=[3]), "passive coordinate indices"),
+        (lambda: Rollout(model, TIGHT, checkpoint=0), "checkpoint"),
+        (lambda: Rollout(arm(inertia="consistent")[0].finalize(device=device)[0], TIGHT), "lumped"),
+        (lambda: vjp(ro, ro.run(state, steps=2)[1], np.zeros((1, 3, 3))), "gy must have shape"),
+        (lambda: Rollout(model, TIGHT, params=[Param.direction("d", node_mass=np.zeros((2, 6, 6)))]), "shape"),
+    ]
+    for fun, text in cases:
+        with pytest.raises(InputError, match=text) as err:
+            fun()
+        assert "\n" not in str(err.value)
