@@ -3,9 +3,9 @@ optimiser lowering a trajectory cost, and the environment's differentiable rollo
 import numpy as np
 import pytest
 import torch
-from derivative_cases import TIGHT, arm, central_fd, crank_targets, four_bar
+from derivative_cases import TIGHT, arm, central_fd, crank_targets, four_bar, tendon_arm
 
-from flexwarp.derivatives import JointCoord, NodePoint, Param, Rollout
+from flexwarp.derivatives import JointCoord, NodePoint, Param, Rollout, sensitivities, vjp
 from flexwarp.derivatives.torch_rollout import TorchRollout, rollout_torch
 from flexwarp.envs import TwoLinkEnv
 
@@ -93,3 +93,29 @@ def test_env_differentiable_rollout_of_torque_actions(device):
         assert abs(fd - g[idx]) < 1e-6 * np.abs(g).max()
     with pytest.raises(Exception, match="torque"):
         TwoLinkEnv(1, model="RR", control="position", device=device).differentiable_rollout(acts[:1])
+
+
+@pytest.mark.parametrize("scene", ["arm", "four_bar", "tendon_arm"])
+def test_torch_backend_matches_numpy_backend(scene, device):
+    """backend="torch" (dense matrices on the model's device, torch solves) gives the NumPy backend's sensitivities
+    and adjoint gradients to round-off."""
+    if scene == "arm":
+        b, hd = arm(drive_amplitude=1.0, drive_duration=0.3)
+        outputs, kw, u = [NodePoint(hd.tip_node, tuple(hd.tip_offset)), JointCoord(0)], {}, None
+    elif scene == "four_bar":
+        b, cp = four_bar()
+        outputs, kw, u = [NodePoint(cp.nodes[1])], dict(forces=None), crank_targets(1, 8)
+    else:
+        b, beam = tendon_arm()
+        outputs, kw, u = [NodePoint(beam.last)], {}, None
+    model, state = b.finalize(device=device)
+    res = {}
+    for backend in ("numpy", "torch"):
+        ro = Rollout(model, TIGHT, outputs, params=PARAMS, initialize=True, backend=backend, **kw)
+        y, dy, _ = sensitivities(ro, state, u, steps=8)
+        g = np.linspace(-1.0, 1.0, y.size).reshape(y.shape)
+        _, tape = ro.run(state, u, steps=8)
+        gu, gth, mu0 = vjp(ro, tape, g)
+        res[backend] = (dy, gu, gth, mu0)
+    for a, b_ in zip(res["numpy"], res["torch"]):
+        np.testing.assert_allclose(b_, a, rtol=1e-9, atol=1e-10 * max(np.abs(a).max(), 1e-300))

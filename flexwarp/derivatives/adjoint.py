@@ -20,12 +20,13 @@ from flexwarp.errors import InputError
 
 def _initial_vjp(rollout: Rollout, init_rec, mu) -> np.ndarray:
     m = rollout.model
+    xp = rollout.jac.xp
     a0, r0 = rollout.jac.initial(init_rec)
     nq = m.nq
-    rhs = np.zeros((m.batch, m.n))
-    rhs[:, :nq] = mu[:, 2 * nq : 3 * nq] + mu[:, 3 * nq :]
-    lam = np.linalg.solve(np.swapaxes(a0, 1, 2), rhs[:, :, None])
-    return -np.einsum("bnp,bnk->bp", r0, lam)
+    rhs = np.zeros((m.batch, m.n, 1))
+    rhs[:, :nq, 0] = mu[:, 2 * nq : 3 * nq] + mu[:, 3 * nq :]
+    lam = xp.solve(xp.mt(a0), xp.asarray(rhs))
+    return -xp.to_numpy(xp.matmul(xp.mt(r0), lam))[:, :, 0]
 
 
 @single_thread_blas()
@@ -38,8 +39,9 @@ def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None, s0=None):
     n_steps = tape.inputs.shape[1]
     if gy.shape != (m.batch, n_steps, rollout.n_outputs):
         raise InputError(f"gy must have shape {(m.batch, n_steps, rollout.n_outputs)}, got {gy.shape}")
-    nq = m.nq
+    nq, xp = m.nq, rollout.jac.xp
     mu = np.zeros((m.batch, state_size(m), 1)) if mu_final is None else np.asarray(mu_final, float)[:, :, None]
+    mu = xp.asarray(mu)
     gu = np.zeros_like(tape.inputs)
     gth = np.zeros((m.batch, rollout.n_params))
     for start in sorted(range(0, n_steps, tape.every), reverse=True):
@@ -47,15 +49,15 @@ def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None, s0=None):
         for k in range(len(recs) - 1, -1, -1):
             n, rec = start + k, recs[k]
             cy = output_jacobian(m, rollout.outputs, rec)
-            mu = mu + np.einsum("bmx,bm->bx", cy, gy[:, n])[:, :, None]
+            mu = mu + xp.asarray(np.einsum("bmx,bm->bx", cy, gy[:, n])[:, :, None])
             lin = rollout.jac.at(rec)
-            rhs = np.zeros((m.batch, m.n, 1))
+            rhs = xp.zeros((m.batch, m.n, 1))
             rhs[:, :nq] = lin.apply_q_t(mu)
-            nu = np.linalg.solve(np.swapaxes(lin.jw, 1, 2), rhs)
-            gu[:, n] = -np.einsum("bnu,bn->bu", lin.g_u, nu[:, :, 0])
-            gth -= np.einsum("bnp,bn->bp", lin.g_theta, nu[:, :, 0])
+            nu = xp.solve(xp.mt(lin.jw), rhs)
+            gu[:, n] = -xp.to_numpy(xp.matmul(xp.mt(lin.g_u), nu))[:, :, 0]
+            gth -= xp.to_numpy(xp.matmul(xp.mt(lin.g_theta), nu))[:, :, 0]
             mu = lin.apply_p_t(mu - lin.apply_e_t(nu))
-    mu = mu[:, :, 0]
+    mu = xp.to_numpy(mu)[:, :, 0]
     if tape.init_record is not None and rollout.n_params:
         gth += _initial_vjp(rollout, tape.init_record, mu)
     if s0 is not None:

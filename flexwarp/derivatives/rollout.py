@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexwarp.builder import make_state
+from flexwarp.derivatives.backend import make_backend
 from flexwarp.derivatives.inputs import InputMap
 from flexwarp.derivatives.outputs import output_size, output_values
 from flexwarp.derivatives.parameters import ParamSet
@@ -39,17 +40,19 @@ class Rollout:
 
     rollout = Rollout(model, options, outputs=[NodePoint(tip, offset)], params=[Param.scale("elem_stiffness")],
                       forces="all", targets="all", initialize=False, checkpoint=None, tendons="all",
-                      strains="all")
+                      strains="all", backend="numpy")
     y, tape = rollout.run(state, u, theta)      # u (B, N, nu), theta (B, P) -> y (B, N, m) after steps 1..N
 
     state is the initial State (not modified; consistent accelerations unless initialize=True, which calls
     GeneralizedAlpha.initialize at theta and differentiates it). checkpoint=k keeps a full state every k steps and
     recomputes the k steps of a segment in the backward pass (memory O(N/k + k) states instead of O(N)).
+    backend "torch" keeps the per-step dense matrices on the model's device and solves them there (backend.py).
     The model is shallow-copied with per-instance parameter arrays (ParamSet); the caller's model is untouched.
     """
 
     def __init__(self, model: Model, options: SolverOptions, outputs=(), params=(), forces="all", targets="all",
-                 initialize: bool = False, checkpoint: int | None = None, tendons="all", strains="all"):
+                 initialize: bool = False, checkpoint: int | None = None, tendons="all", strains="all",
+                 backend: str = "numpy"):
         if checkpoint is not None and not (isinstance(checkpoint, int) and checkpoint >= 1):
             raise InputError(f"checkpoint must be None or an integer >= 1, got {checkpoint!r}")
         self.pset = ParamSet(model, params)
@@ -63,7 +66,7 @@ class Rollout:
         if self.sim._has_charts:
             raise InputError("derivatives do not cover re-charted (planar, spherical) passive joints yet")
         self.work = make_state(self.model)
-        self.jac = StepJacobians(self.model, options, self.pset, self.inputs)
+        self.jac = StepJacobians(self.model, options, self.pset, self.inputs, make_backend(backend, model.device))
 
     @property
     def n_inputs(self) -> int:

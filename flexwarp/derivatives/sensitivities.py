@@ -21,8 +21,9 @@ def initial_sensitivity(rollout: Rollout, init_rec) -> np.ndarray:
     s0 = np.zeros((m.batch, state_size(m), rollout.n_params))
     if init_rec is None or not rollout.n_params:
         return s0
+    xp = rollout.jac.xp
     a0, r0 = rollout.jac.initial(init_rec)
-    dz = -np.linalg.solve(a0, r0)
+    dz = xp.to_numpy(-xp.solve(a0, r0))
     nq = m.nq
     s0[:, 2 * nq : 3 * nq] = dz[:, :nq]
     s0[:, 3 * nq :] = dz[:, :nq]
@@ -47,6 +48,8 @@ def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None
     sx = initial_sensitivity(rollout, init_rec)
     if s0 is not None:
         sx = sx + np.asarray(s0, float)
+    xp = rollout.jac.xp
+    sx = xp.asarray(sx)
     nq, n_steps = m.nq, u.shape[1]
     y = np.zeros((m.batch, n_steps, rollout.n_outputs))
     dy = np.zeros((m.batch, n_steps, rollout.n_outputs, rollout.n_params))
@@ -54,8 +57,8 @@ def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None
         rec = rollout.step(n, u[:, n], base)
         lin = rollout.jac.at(rec)
         px = lin.apply_p(sx)
-        dw = -np.linalg.solve(lin.jw, lin.apply_e(px) + lin.g_theta)
+        dw = -xp.solve(lin.jw, lin.apply_e(px) + lin.g_theta)
         sx = px + lin.apply_q(dw[:, :nq])
         y[:, n] = output_values(m, rollout.outputs, rec)
-        dy[:, n] = np.einsum("bmx,bxp->bmp", output_jacobian(m, rollout.outputs, rec), sx)
-    return y, dy, sx
+        dy[:, n] = xp.to_numpy(xp.matmul(xp.asarray(output_jacobian(m, rollout.outputs, rec)), sx))
+    return y, dy, xp.to_numpy(sx)

@@ -22,6 +22,7 @@ import numpy as np
 import warp as wp
 
 from flexwarp.builder import make_state
+from flexwarp.derivatives.backend import NumpyBackend
 from flexwarp.errors import InputError
 from flexwarp.kernels import step_derivatives as sk
 from flexwarp.kernels.lie import mat66d
@@ -52,96 +53,91 @@ class StepCoefficients:
         self.q_vel = np.array([self.gamma_p, self.beta_p, self.c_a * self.beta_p])  # d(v', vdot', a')/dw
 
 
-def _bmm(a, x):
-    return np.matmul(a, x)
-
-
-def _bmtm(a, x):
-    return np.matmul(np.swapaxes(a, 1, 2), x)
-
-
 class StepLinearization:
-    """The Jacobians of one converged step (see the module docstring), per instance, dense on the host.
+    """The Jacobians of one converged step (see the module docstring), per instance, dense, as arrays of the
+    backend `xp` (backend.py: NumPy on the host, or torch on the model's device).
 
     Attributes: jw (B, n, n) = dG/d(w, y); e_cfg (B, n, nq) = K + K_g; sc, sm (B, n, nq) = s C, s M;
     tan, ad (B, nn, 6, 6) = T_SE3(w_i), Ad_{exp(-w_i)}; g_u (B, n, nu); g_theta (B, n, P).
     Apply-methods act on stacks of columns (B, rows, k)."""
 
-    def __init__(self, coef, nn, nq, jw, e_cfg, sc, sm, tan, ad, g_u, g_theta):
+    def __init__(self, coef, nn, nq, jw, e_cfg, sc, sm, tan, ad, g_u, g_theta, xp=None):
         self.coef, self.nn, self.nq = coef, nn, nq
         self.jw, self.e_cfg, self.sc, self.sm = jw, e_cfg, sc, sm
         self.tan, self.ad, self.g_u, self.g_theta = tan, ad, g_u, g_theta
+        self.xp = xp or NumpyBackend()
+        self._vel = [[float(x) for x in row] for row in coef.vel]
+        self._qv = [float(x) for x in coef.q_vel]
 
     def _blocks(self, mats, x, transpose=False):
         b, _, k = x.shape
         xn = x[:, : 6 * self.nn].reshape(b, self.nn, 6, k)
-        m = np.swapaxes(mats, 2, 3) if transpose else mats
-        return np.matmul(m, xn).reshape(b, 6 * self.nn, k)
+        m = self.xp.mt(mats) if transpose else mats
+        return self.xp.matmul(m, xn).reshape(b, 6 * self.nn, k)
 
     def apply_p(self, x):
         """P dx (x: (B, nx, k))."""
-        nq, v = self.nq, self.coef.vel
-        out = np.empty_like(x)
+        nq, v = self.nq, self._vel
+        out = self.xp.empty_like(x)
         out[:, : 6 * self.nn] = self._blocks(self.ad, x)
         out[:, 6 * self.nn : nq] = x[:, 6 * self.nn : nq]
         parts = [x[:, nq * (i + 1) : nq * (i + 2)] for i in range(3)]
         for r in range(3):
-            out[:, nq * (r + 1) : nq * (r + 2)] = sum(v[r, c] * parts[c] for c in range(3))
+            out[:, nq * (r + 1) : nq * (r + 2)] = v[r][0] * parts[0] + v[r][1] * parts[1] + v[r][2] * parts[2]
         return out
 
     def apply_p_t(self, m):
         """P^T mu."""
-        nq, v = self.nq, self.coef.vel
-        out = np.empty_like(m)
+        nq, v = self.nq, self._vel
+        out = self.xp.empty_like(m)
         out[:, : 6 * self.nn] = self._blocks(self.ad, m, transpose=True)
         out[:, 6 * self.nn : nq] = m[:, 6 * self.nn : nq]
         parts = [m[:, nq * (i + 1) : nq * (i + 2)] for i in range(3)]
         for c in range(3):
-            out[:, nq * (c + 1) : nq * (c + 2)] = sum(v[r, c] * parts[r] for r in range(3))
+            out[:, nq * (c + 1) : nq * (c + 2)] = v[0][c] * parts[0] + v[1][c] * parts[1] + v[2][c] * parts[2]
         return out
 
     def apply_q(self, w):
         """Q dw (w: (B, nq, k)) -> (B, nx, k)."""
         nq = self.nq
         b, _, k = w.shape
-        out = np.empty((b, 4 * nq, k))
+        out = self.xp.empty((b, 4 * nq, k))
         out[:, : 6 * self.nn] = self._blocks(self.tan, w)
         out[:, 6 * self.nn : nq] = w[:, 6 * self.nn : nq]
         for r in range(3):
-            out[:, nq * (r + 1) : nq * (r + 2)] = self.coef.q_vel[r] * w
+            out[:, nq * (r + 1) : nq * (r + 2)] = self._qv[r] * w
         return out
 
     def apply_q_t(self, m):
         """Q^T mu -> (B, nq, k)."""
         nq = self.nq
-        out = np.empty((m.shape[0], nq, m.shape[2]))
+        out = self.xp.empty((m.shape[0], nq, m.shape[2]))
         out[:, : 6 * self.nn] = self._blocks(self.tan, m, transpose=True)
         out[:, 6 * self.nn : nq] = m[:, 6 * self.nn : nq]
         for r in range(3):
-            out += self.coef.q_vel[r] * m[:, nq * (r + 1) : nq * (r + 2)]
+            out += self._qv[r] * m[:, nq * (r + 1) : nq * (r + 2)]
         return out
 
     def apply_e(self, x):
         """E dx_{n+1} -> (B, n, k)."""
-        nq = self.nq
-        return _bmm(self.e_cfg, x[:, :nq]) + _bmm(self.sc, x[:, nq : 2 * nq]) + _bmm(self.sm, x[:, 2 * nq : 3 * nq])
+        nq, mm = self.nq, self.xp.matmul
+        return mm(self.e_cfg, x[:, :nq]) + mm(self.sc, x[:, nq : 2 * nq]) + mm(self.sm, x[:, 2 * nq : 3 * nq])
 
     def apply_e_t(self, nu):
         """E^T nu -> (B, nx, k)."""
-        nq = self.nq
-        out = np.zeros((nu.shape[0], 4 * nq, nu.shape[2]))
-        out[:, :nq] = _bmtm(self.e_cfg, nu)
-        out[:, nq : 2 * nq] = _bmtm(self.sc, nu)
-        out[:, 2 * nq : 3 * nq] = _bmtm(self.sm, nu)
+        nq, xp = self.nq, self.xp
+        out = xp.zeros((nu.shape[0], 4 * nq, nu.shape[2]))
+        out[:, :nq] = xp.matmul(xp.mt(self.e_cfg), nu)
+        out[:, nq : 2 * nq] = xp.matmul(xp.mt(self.sc), nu)
+        out[:, 2 * nq : 3 * nq] = xp.matmul(xp.mt(self.sm), nu)
         return out
 
     def dense(self):
         """Dense (dG/dx_n (B, n, nx), P (B, nx, nx), Q (B, nx, nq)) for inspection and tests."""
-        b, nx = self.jw.shape[0], 4 * self.nq
-        eye = np.broadcast_to(np.eye(nx), (b, nx, nx))
-        p = self.apply_p(eye.copy())
-        q = self.apply_q(np.broadcast_to(np.eye(self.nq), (b, self.nq, self.nq)).copy())
-        return self.apply_e(p), p, q
+        b, nx, xp = self.jw.shape[0], 4 * self.nq, self.xp
+        p = self.apply_p(xp.eye(nx, b))
+        q = self.apply_q(xp.eye(self.nq, b))
+        return xp.to_numpy(self.apply_e(p)), xp.to_numpy(p), xp.to_numpy(q)
 
 
 class StepJacobians:
@@ -150,11 +146,12 @@ class StepJacobians:
     A record holds the state after the step (pose, q, v, vdot, lam), the time before it, xi = h Dq (B, nq) and the
     inputs used (joint_force, drive_target)."""
 
-    def __init__(self, model, options: SolverOptions, params, inputs):
+    def __init__(self, model, options: SolverOptions, params, inputs, backend=None):
         if model.inertia != "lumped":
             raise InputError("derivatives support inertia 'lumped' (the consistent inertia's tangent leaves out "
                              "d(f_inertia)/dq and the consistent gravity's dQ/dd)")
         self.model, self.params, self.inputs = model, params, inputs
+        self.xp = backend or NumpyBackend()
         self.coef = StepCoefficients(options)
         self.ws = Workspace(model)
         self.ws.active.fill_(1)
@@ -254,47 +251,49 @@ class StepJacobians:
         wp.capture_launch(self._graph)
 
     def _geometric(self):
-        """K_g (B, n, nq) = s d(B^T lambda)/d(config), bq (B, nj, 6, 3) and the raw local blocks, after a launch."""
-        m = self.model
-        kg = np.zeros((m.batch, m.n, m.nq))
+        """K_g (B, n, nq) = s d(B^T lambda)/d(config) (backend array), bq (B, nj, 6, 3) and the raw local blocks
+        (NumPy), after a launch."""
+        m, xp = self.model, self.xp
+        kg = xp.zeros((m.batch, m.n, m.nq))
         if not m.n_joint:
             return kg, np.zeros((m.batch, 0, 6, 3)), np.zeros((m.batch, 0, sk.NLOC, sk.NLOC))
-        gk = self.gk.numpy()
+        gk = xp.from_warp(self.gk)
         for j, (loc, glo) in enumerate(self._gk_maps):
-            kg[:, glo[:, None], glo[None, :]] += self.coef.s * gk[:, j][:, loc[:, None], loc[None, :]]
-        return kg, self.bq.numpy(), gk
+            lo, gl = xp.index(loc), xp.index(glo)
+            kg[:, gl[:, None], gl[None, :]] += self.coef.s * gk[:, j][:, lo[:, None], lo[None, :]]
+        return kg, self.bq.numpy(), xp.to_numpy(gk)
 
     def at(self, rec) -> StepLinearization:
         """The step's Jacobians at a record of the converged step."""
-        m, c = self.model, self.coef
+        m, c, xp = self.model, self.coef, self.xp
         nq = m.nq
         self._load(rec)
         self._run_launches()
-        a_k, a_m, a_c = (x.numpy() for x in self.mats)
+        a_k, a_m, a_c = (xp.from_warp(x) for x in self.mats)
         kg, bq, gk = self._geometric()
         e_cfg = a_k[:, :, :nq] + kg
-        sm, sc = np.zeros_like(e_cfg), np.zeros_like(e_cfg)
+        sm, sc = xp.zeros_like(e_cfg), xp.zeros_like(e_cfg)
         sm[:, :nq], sc[:, :nq] = a_m[:, :nq, :nq], a_c[:, :nq, :nq]
-        lin = StepLinearization(c, m.n_node, nq, None, e_cfg, sc, sm, self.tan.numpy().copy(),
-                                self.ad.numpy().copy(), None, None)
+        lin = StepLinearization(c, m.n_node, nq, None, e_cfg, sc, sm, xp.from_warp(self.tan), xp.from_warp(self.ad),
+                                None, None, xp)
         lin.jw = self._iteration_matrix(lin, a_k)
-        lin.g_u = self.inputs.jacobian(c.s, gk, bq) if self.inputs.size else np.zeros((m.batch, m.n, 0))
-        res = [r.numpy() for r in self.res]
+        g_u = self.inputs.jacobian(c.s, gk, bq) if self.inputs.size else np.zeros((m.batch, m.n, 0))
+        lin.g_u = xp.asarray(g_u)
+        res = [xp.from_warp(r) for r in self.res]
         for (_, _, col), ru in zip(self.inputs.linear_columns(), self.res_u):
-            lin.g_u[:, :, col] = ru.numpy() - res[0]
-        lin.g_theta = np.stack([r - res[0] for r in res[1:]], axis=2) if len(res) > 1 else \
-            np.zeros((m.batch, m.n, 0))
+            lin.g_u[:, :, col] = xp.from_warp(ru) - res[0]
+        lin.g_theta = xp.stack([r - res[0] for r in res[1:]], 2) if len(res) > 1 else xp.zeros((m.batch, m.n, 0))
         return lin
 
     def _iteration_matrix(self, lin, a_k):
         """J_w = [E Q, Bc]: (K + K_g) T blockwise + gamma' s C + beta' s M, then the multiplier columns."""
-        m, c = self.model, self.coef
+        m, c, xp = self.model, self.coef, self.xp
         b, n, nn, nq = m.batch, m.n, m.n_node, m.nq
-        jw = np.empty((b, n, n))
-        ecn = lin.e_cfg[:, :, : 6 * nn].reshape(b, n, nn, 6).transpose(0, 2, 1, 3)
-        jw[:, :, : 6 * nn] = np.matmul(ecn, lin.tan).transpose(0, 2, 1, 3).reshape(b, n, 6 * nn)
+        jw = xp.empty((b, n, n))
+        ecn = xp.permute(lin.e_cfg[:, :, : 6 * nn].reshape(b, n, nn, 6), (0, 2, 1, 3))
+        jw[:, :, : 6 * nn] = xp.permute(xp.matmul(ecn, lin.tan), (0, 2, 1, 3)).reshape(b, n, 6 * nn)
         jw[:, :, 6 * nn : nq] = lin.e_cfg[:, :, 6 * nn :]
-        jw[:, :, :nq] += c.gamma_p * lin.sc + c.beta_p * lin.sm
+        jw[:, :, :nq] += float(c.gamma_p) * lin.sc + float(c.beta_p) * lin.sm
         jw[:, :, nq:] = a_k[:, :, nq:]
         return jw
 
@@ -306,6 +305,7 @@ class StepJacobians:
         self._assemble(m, 1.0, 0.0, 1.0, 0.0, 0.0, self.mats[0], self.res[0], acc=1)
         for k, mk in enumerate(self.params.shifted_models() if self.params is not None else []):
             self._assemble(mk, 1.0, 0.0, 1.0, 0.0, 0.0, res_out=self.res[k + 1], acc=1)
-        res = [r.numpy() for r in self.res]
-        g = np.stack([r - res[0] for r in res[1:]], axis=2) if len(res) > 1 else np.zeros((m.batch, m.n, 0))
-        return self.mats[0].numpy().copy(), g
+        xp = self.xp
+        res = [xp.from_warp(r) for r in self.res]
+        g = xp.stack([r - res[0] for r in res[1:]], 2) if len(res) > 1 else xp.zeros((m.batch, m.n, 0))
+        return xp.from_warp(self.mats[0]), g
