@@ -3,13 +3,14 @@ central differences of the full simulation): two-link FF arm, four-bar with a fl
 batch (docs/derivatives_adjoint.md)."""
 import numpy as np
 import pytest
-from derivative_cases import TIGHT, arm, central_fd, col_err, crank_targets, four_bar, rel_err
+from derivative_cases import TIGHT, arm, central_fd, col_err, crank_targets, four_bar, rel_err, tendon_arm
 from harness import Evaluator
 
 from flexwarp import se3np
 from flexwarp.builder import finalize_batch
-from flexwarp.derivatives import JointCoord, NodePoint, Param, Rollout, sensitivities
+from flexwarp.derivatives import JointCoord, NodePoint, Param, Rollout, sensitivities, static_sensitivity, vjp
 from flexwarp.derivatives.step_jacobians import StepCoefficients
+from flexwarp.solver import solve_static
 
 PARAMS = [Param.scale("elem_stiffness"), Param.scale("node_mass"), Param.scale("joint_damping")]
 
@@ -38,17 +39,20 @@ def perturbed_previous(rec_n, d, nq, nn):
     return r
 
 
-@pytest.mark.parametrize("scene", ["arm", "four_bar"])
+@pytest.mark.parametrize("scene", ["arm", "four_bar", "tendon_arm"])
 def test_step_jacobians_match_residual_differences(scene, device):
     """J_w (the exact iteration matrix, with the joints' geometric stiffness), dG/dx_n = E P, dG/du and dG/dtheta
     of one converged step against central differences of the step residual G."""
     if scene == "arm":
         b, hd = arm()
         outputs, forces, targets, u = [NodePoint(hd.tip_node)], "all", None, None
-    else:
+    elif scene == "four_bar":
         b, cp = four_bar()
         outputs, forces, targets = [NodePoint(cp.nodes[1])], None, "all"
         u = crank_targets(1, 6)
+    else:
+        b, beam = tendon_arm()
+        outputs, forces, targets, u = [NodePoint(beam.last)], None, None, None
     model, state = b.finalize(device=device)
     ro = Rollout(model, TIGHT, outputs, params=PARAMS, forces=forces, targets=targets)
     _, tape = ro.run(state, u, steps=6)
@@ -61,6 +65,8 @@ def test_step_jacobians_match_residual_differences(scene, device):
     ev.state.time.assign(rec1["time"])
     ev.state.joint_force.assign(rec1["joint_force"])
     ev.state.drive_target.assign(rec1["drive_target"])
+    for f in ("tendon_tension", "strain_input"):
+        getattr(ev.state, f).assign(rec1[f])
     w0, y0 = rec1["xi"][0], coef.s * rec1["lam"][0]
 
     def g_of_wy(z):
@@ -82,15 +88,15 @@ def test_step_jacobians_match_residual_differences(scene, device):
     fd_x = np.stack([central_fd(g_of_x, np.zeros(nx), c, 1e-5) for c in range(nx)], axis=1)
     gx, _, _ = lin.dense()
     assert col_err(gx[0], fd_x) < 1e-7
-    gu_fd = []
+    gu_fd, u_rec = [], ro.inputs.current(ev.state)
     for k in range(ro.n_inputs):
         def g_of_u(uu, k=k):
             ro.inputs.apply(ev.state, uu[None], rec1["joint_force"], rec1["drive_target"])
             return g_of_wy(z0)
         gu_fd.append(central_fd(g_of_u, ro.inputs.current(ev.state)[0], k, 1e-4))
     assert col_err(lin.g_u[0], np.stack(gu_fd, axis=1)) < 1e-7
-    ev.state.joint_force.assign(rec1["joint_force"])
-    ev.state.drive_target.assign(rec1["drive_target"])
+    ro.inputs.apply(ev.state, u_rec, rec1["joint_force"], rec1["drive_target"])
+
     def g_of_theta(th):  # G is linear in theta: a large step is exact up to round-off
         ro.pset.set(th[None])
         return g_of_wy(z0)
@@ -155,3 +161,61 @@ def test_heterogeneous_batch_equals_instances_alone(device):
         np.testing.assert_allclose(y[i], y1[0], rtol=0, atol=1e-12)
         assert rel_err(dy[i], dy1[0]) < 1e-10
     assert rel_err(dy[0], dy[1]) > 1e-3  # the instances differ
+
+
+def test_design_parameter_against_rebuilt_scenes(device):
+    """Param.design (outer tube diameter of both links): the direct sensitivities of the tip trajectory against
+    central differences of simulations of scenes rebuilt with d_outer +- eps (mass, stiffness, payload unchanged)."""
+    d0 = 0.030
+
+    def build(d):
+        return arm(drive_amplitude=1.0, drive_duration=0.3, d_outer=d)
+
+    b, hd = build(d0)
+    model, state = b.finalize(device=device)
+    tip = [NodePoint(hd.tip_node, tuple(hd.tip_offset))]
+    ro = Rollout(model, TIGHT, tip, params=[Param.design("d_outer", build, d0)], initialize=True)
+    _, dy, _ = sensitivities(ro, state, steps=15)
+
+    def run(d):
+        m, s = build(d)[0].finalize(device=device)
+        return Rollout(m, TIGHT, tip, initialize=True).run(s, steps=15)[0]
+    f1, f2 = ((run(d0 + e) - run(d0 - e)) / (2 * e) for e in (1e-5, 1e-6))
+    fd_quality = rel_err(f1, f2)
+    assert fd_quality < 1e-4 and np.abs(dy).max() > 1e-2
+    assert min(rel_err(dy[..., 0], f1), rel_err(dy[..., 0], f2)) < max(1e-6, 3 * fd_quality)
+
+
+def test_static_start_sensitivity_against_resolved_equilibria(device):
+    """static_sensitivity of the arm's static equilibrium under gravity (elbow held) and the direct sensitivities
+    of a move that starts there (s0), against central differences of solve_static + the simulation per theta."""
+    b, hd = arm(drive_amplitude=1.0, drive_duration=0.3)
+    model, state = b.finalize(device=device)
+    params = [Param.scale("elem_stiffness"), Param.payload(hd.tip_node, tuple(hd.tip_offset))]
+    ro = Rollout(model, TIGHT, [NodePoint(hd.tip_node, tuple(hd.tip_offset))], params=params)
+
+    def static_state(th):
+        ro.pset.set(th[None])
+        st = state.copy()
+        solve_static(ro.model, st, hold="passive", tol=1e-14)
+        return st
+
+    st0 = static_state(np.zeros(2))
+    dx0, dys, ys = static_sensitivity(ro, st0, hold="passive")
+    assert abs(ys[0, 2]) > 1e-3  # the tip sags
+    _, dy, _ = sensitivities(ro, st0, steps=10, s0=dx0)
+    for k in range(2):
+        def static_tip(th):
+            return ro.outputs[0].value(ro.model, {"pose": static_state(th).pose.numpy()})
+
+        def moved_tip(th):
+            return ro.run(static_state(th), steps=10, theta=th[None])[0]
+        fd_s = central_fd(static_tip, np.zeros(2), k, 1e-4)
+        assert rel_err(dys[..., k], fd_s) < 1e-6
+        fd_m1, fd_m2 = (central_fd(moved_tip, np.zeros(2), k, e) for e in (1e-4, 1e-5))
+        assert min(rel_err(dy[..., k], fd_m1), rel_err(dy[..., k], fd_m2)) < max(1e-6, 3 * rel_err(fd_m1, fd_m2))
+    # the adjoint with the same static start: dJ/dtheta = gy . dy/dtheta
+    gy = np.random.default_rng(5).normal(size=dy.shape[:3])
+    _, tape = ro.run(st0, steps=10)
+    _, gth, _ = vjp(ro, tape, gy, s0=dx0)
+    np.testing.assert_allclose(gth, np.einsum("bnm,bnmp->bp", gy, dy), rtol=1e-10)

@@ -1,6 +1,6 @@
 """Discrete adjoint of a rollout: the vector-Jacobian product of the outputs with respect to every step's inputs and
-the parameters, one transposed solve per step, backward (docs/derivatives_adjoint.md Sec. 4; Sonneville & Bruls
-2014, Sec. 4, the adjoint method on the Lie group).
+the parameters, one transposed solve per step, backward (docs/derivatives_adjoint.md §4; Sonneville & Bruls
+2014, the adjoint method on the Lie group).
 
 With mu_{n+1} = dJ/dx_{n+1} (B, nx) in the state tangent (outputs' contributions added at each step):
   J_w^T nu = [Q^T mu_{n+1}; 0],   dJ/du_n = -G_u^T nu,   dJ/dtheta += -G_theta^T nu,
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexwarp.derivatives.blas import single_thread_blas
 from flexwarp.derivatives.outputs import output_jacobian, state_size
 from flexwarp.derivatives.rollout import Rollout, Tape
 from flexwarp.errors import InputError
@@ -27,9 +28,11 @@ def _initial_vjp(rollout: Rollout, init_rec, mu) -> np.ndarray:
     return -np.einsum("bnp,bnk->bp", r0, lam)
 
 
-def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None):
+@single_thread_blas()
+def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None, s0=None):
     """Backward pass: gy = dJ/dy (B, N, m) of a scalar J -> (dJ/du (B, N, nu), dJ/dtheta (B, P), dJ/dx_0 (B, nx)).
-    mu_final (B, nx) adds a terminal cost's gradient in the state tangent of x_N."""
+    mu_final (B, nx) adds a terminal cost's gradient in the state tangent of x_N; s0 = dx_0/dtheta (B, nx, P) of
+    the initial state (static_sensitivity) adds s0^T dJ/dx_0."""
     m = rollout.model
     gy = np.asarray(gy, float)
     n_steps = tape.inputs.shape[1]
@@ -55,13 +58,15 @@ def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None):
     mu = mu[:, :, 0]
     if tape.init_record is not None and rollout.n_params:
         gth += _initial_vjp(rollout, tape.init_record, mu)
+    if s0 is not None:
+        gth += np.einsum("bxp,bx->bp", np.asarray(s0, float), mu)
     return gu, gth, mu
 
 
-def gradient(rollout: Rollout, state, cost, u=None, theta=None, steps: int | None = None):
-    """J and its gradients for a cost of the outputs: cost(y) -> (J (B,), dJ/dy (B, N, m)) (costs.py).
-    Returns (J (B,), dJ/du (B, N, nu), dJ/dtheta (B, P), y)."""
+def gradient(rollout: Rollout, state, cost, u=None, theta=None, steps: int | None = None, s0=None):
+    """J and its gradients for a cost of the outputs: cost(y) -> (J (B,), dJ/dy (B, N, m)) (costs.py); s0 as in
+    vjp. Returns (J (B,), dJ/du (B, N, nu), dJ/dtheta (B, P), y)."""
     y, tape = rollout.run(state, u, theta, steps)
     j, gy = cost(y)
-    gu, gth, _ = vjp(rollout, tape, gy)
+    gu, gth, _ = vjp(rollout, tape, gy, s0=s0)
     return j, gu, gth, y

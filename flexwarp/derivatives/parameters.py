@@ -1,5 +1,5 @@
 """Parameters of the derivatives: linear directions in the model's stiffness, mass, load and damping arrays
-(docs/derivatives_adjoint.md Sec. 2).
+(docs/derivatives_adjoint.md §2).
 
 A parameter theta_k moves model fields along fixed directions, field = base + sum_k theta_k D_k, with theta = 0 the
 model as built. The step residual is linear in every supported field (elastic forces in elem_stiffness, inertia and
@@ -67,6 +67,25 @@ class Param:
         return Param(name or f"payload_{node}", {"node_mass": direction})
 
     @staticmethod
+    def design(name: str, builder_fn, value: float, step: float | None = None, fields=PARAM_FIELDS) -> "Param":
+        """A design variable of a scene (a tube diameter, a wall thickness, a material constant): the direction is
+        the central difference (builder_fn(value + step) - builder_fn(value - step)) / (2 step) of the builders'
+        stiffness, mass, load and damping arrays (SceneBuilder.instance_arrays). It is exact where the arrays are
+        at most quadratic in the variable (areas, masses) and O(step^2) otherwise (second moments); lengths and
+        frames are not moved (they must not depend on the variable). builder_fn returns a SceneBuilder (or a
+        (builder, handles) tuple); theta = 1 is one unit of the variable."""
+        h = step if step is not None else 1e-4 * max(abs(value), 1e-3)
+
+        def arrays(x):
+            bb = builder_fn(x)
+            return (bb[0] if isinstance(bb, tuple) else bb).instance_arrays()
+        ap, am, a0 = arrays(value + h), arrays(value - h), arrays(value)
+        for f in ("elem_length", "elem_d0", "joint_frame_parent", "joint_frame_child", "joint_axes"):
+            if not (np.allclose(ap[f], a0[f], rtol=0, atol=1e-12) and np.allclose(am[f], a0[f], rtol=0, atol=1e-12)):
+                raise InputError(f"Param.design {name!r}: the variable moves {f}, which a parameter cannot move")
+        return Param(name, {f: (ap[f] - am[f]) / (2 * h) for f in fields})
+
+    @staticmethod
     def direction(name: str, **terms) -> "Param":
         """Any direction: Param.direction("tube", elem_stiffness=dK, node_mass=dM)."""
         return Param(name, dict(terms))
@@ -89,10 +108,15 @@ class ParamSet:
                 raise InputError(f"parameter field must be one of {PARAM_FIELDS}, got {f!r}")
         self.base = {f: self._per_instance(getattr(model, f).numpy(), b) for f in fields}
         self.dirs = [{f: self._resolve(f, d, b) for f, d in p.terms.items()} for p in self.params]
-        arrays = {f: wp.array(self.base[f], dtype=WARP_DTYPES[f], device=model.device) for f in fields}
+        dev = model.device
+        arrays = {f: wp.array(self.base[f], dtype=WARP_DTYPES[f], device=dev) for f in fields}
         self.model = dataclasses.replace(model, **arrays)
         self.theta = np.zeros((b, len(self.params)))
-        self._shifted = None
+        # one model per parameter with its fields at current + D_k; arrays kept (updated in place by set)
+        self._shifted = [
+            dataclasses.replace(self.model, **{f: wp.array(self.base[f] + d, dtype=WARP_DTYPES[f], device=dev)
+                                               for f, d in dirs.items()})
+            for dirs in self.dirs]
 
     @staticmethod
     def _per_instance(a, b):
@@ -119,20 +143,18 @@ class ParamSet:
         return out
 
     def set(self, theta):
-        """Sets theta (B, P) (or (P,), broadcast) in the model's arrays, in place (captured graphs see it)."""
+        """Sets theta (B, P) (or (P,), broadcast) in the model's arrays and the shifted models', in place (captured
+        graphs see it)."""
         theta = np.broadcast_to(np.asarray(theta, float), self.theta.shape).copy()
         self.theta = theta
-        for f, v in self.values(theta).items():
-            getattr(self.model, f).assign(wp.array(v, dtype=WARP_DTYPES[f], device=self.model.device))
-        self._shifted = None
+        dev = self.model.device
+        cur = self.values(theta)
+        for f, v in cur.items():
+            getattr(self.model, f).assign(wp.array(v, dtype=WARP_DTYPES[f], device=dev))
+        for mk, dirs in zip(self._shifted, self.dirs):
+            for f, d in dirs.items():
+                getattr(mk, f).assign(wp.array(cur[f] + d, dtype=WARP_DTYPES[f], device=dev))
 
     def shifted_models(self):
         """One model per parameter with its fields at current + D_k (dR/dtheta_k = R(shifted) - R(current))."""
-        if self._shifted is None:
-            cur = self.values(self.theta)
-            dev = self.model.device
-            self._shifted = [
-                dataclasses.replace(self.model, **{f: wp.array(cur[f] + d, dtype=WARP_DTYPES[f], device=dev)
-                                                   for f, d in dirs.items()})
-                for dirs in self.dirs]
         return self._shifted

@@ -1,5 +1,5 @@
-"""Forward (direct) sensitivities of a rollout's outputs to parameters (docs/derivatives_adjoint.md Sec. 3;
-Sonneville & Bruls 2014, Sec. 3, the direct method on the Lie group).
+"""Forward (direct) sensitivities of a rollout's outputs to parameters (docs/derivatives_adjoint.md §3;
+Sonneville & Bruls 2014, the direct method on the Lie group).
 
 Per step, with the step's Jacobians (step_jacobians.py) and S_n = dx_n/dtheta (B, nx, P) in the state tangent:
   dw = -J_w^{-1} (E P S_n + G_theta),   S_{n+1} = P S_n + Q dw[:nq],   dy_{n+1}/dtheta = C_y(x_{n+1}) S_{n+1},
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexwarp.derivatives.blas import single_thread_blas
 from flexwarp.derivatives.outputs import output_jacobian, output_values, state_size
 from flexwarp.derivatives.rollout import Rollout
 from flexwarp.errors import InputError
@@ -28,10 +29,12 @@ def initial_sensitivity(rollout: Rollout, init_rec) -> np.ndarray:
     return s0
 
 
-def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None = None):
+@single_thread_blas()
+def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None = None, s0=None):
     """Outputs y (B, N, m) and their derivatives dy/dtheta (B, N, m, P) by the direct method, in one forward run.
 
-    Also returns dx_N/dtheta (B, nx, P), the final state's tangent sensitivity."""
+    s0: dx_0/dtheta (B, nx, P) of the initial state, e.g. static_sensitivity() of a static start (added to the
+    consistent initialisation's part). Also returns dx_N/dtheta (B, nx, P), the final state's tangent sensitivity."""
     if not rollout.n_params:
         raise InputError("sensitivities need at least one parameter (Rollout(..., params=[...]))")
     if u is None:
@@ -42,6 +45,8 @@ def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None
     m = rollout.model
     theta, base, init_rec = rollout._start(state, theta)
     sx = initial_sensitivity(rollout, init_rec)
+    if s0 is not None:
+        sx = sx + np.asarray(s0, float)
     nq, n_steps = m.nq, u.shape[1]
     y = np.zeros((m.batch, n_steps, rollout.n_outputs))
     dy = np.zeros((m.batch, n_steps, rollout.n_outputs, rollout.n_params))
