@@ -5,7 +5,7 @@ Same arm and motion as the sweep: FF two-link arm of aluminium tubes, static equ
 held), then a rest-to-rest quarter turn of joint 1 in 2 s; the sag is the peak |z| of the tip over the run (the
 largest payload is the worst case: the sweep's sag grows with the payload). Each evaluation is one forward run
 plus one adjoint pass (flexwarp.derivatives: Rollout, vjp) and the static sensitivity of the initial equilibrium,
-dx0/dtheta = -[K B^T; B 0]^-1 [dr/dtheta; 0] from flexwarp.linearize, so that
+dx0/dtheta = -[K B^T; B 0]^-1 [dr/dtheta; 0] (flexwarp.derivatives.static_sensitivity, elbow held), so that
 
     dJ/dtheta = dJ/dtheta|x0 + (dJ/dx0) dx0/dtheta,    theta = (d_outer, wall).
 
@@ -61,31 +61,12 @@ class Problem:
             out.append(Param.direction(name, **{f: (hi[f] - lo[f]) / step for f in fields}))
         return out
 
-    def static_sensitivity(self, rollout, model, state, held):
-        """dx0/dtheta (nq, P) of the static equilibrium with the elbow coordinate `held` fixed."""
-        from flexwarp.derivatives import linearize
-
-        lin = linearize(model, state)
-        nq, nc = model.nq, model.nc
-        dr = np.stack([linearize(sm, state).residual[0] - lin.residual[0] for sm in rollout.pset.shifted_models()],
-                      axis=1)
-        keep = np.array([i for i in range(nq) if i != held])
-        a = np.zeros((keep.size + nc, keep.size + nc))
-        a[: keep.size, : keep.size] = lin.K[0][np.ix_(keep, keep)]
-        a[: keep.size, keep.size :] = lin.B[0][:, keep].T
-        a[keep.size :, : keep.size] = lin.B[0][:, keep]
-        rhs = np.zeros((keep.size + nc, dr.shape[1]))
-        rhs[: keep.size] = -dr[keep]
-        dx = np.zeros((nq, dr.shape[1]))
-        dx[keep] = np.linalg.solve(a, rhs)[: keep.size]
-        return dx
-
     def evaluate(self, x, gradient=True):
         """(peak sag [m], d sag / d(d_outer, wall) [m/m] or None)."""
         key = (round(float(x[0]), 12), round(float(x[1]), 12))
         if key in self.cache and (self.cache[key][1] is not None or not gradient):
             return self.cache[key]
-        from flexwarp.derivatives import NodePoint, Rollout, vjp
+        from flexwarp.derivatives import NodePoint, Rollout, static_sensitivity, vjp
         from flexwarp.solver import SolverOptions, solve_static
 
         d, wall = key
@@ -106,9 +87,8 @@ class Problem:
             gy[0, n, 2] = np.sign(z[n])
             _, gth, mu0 = vjp(rollout, tape, gy)
             self.adjoint_runs += 1
-            held = 6 * model.n_node + int(model.joint_coord_adr.numpy()[hd.joint2])
-            dx0 = self.static_sensitivity(rollout, model, state, held)
-            grad = gth[0] + mu0[0, : model.nq] @ dx0
+            dx0, _, _ = static_sensitivity(rollout, state, hold=[hd.joint2])
+            grad = gth[0] + mu0[0] @ dx0[0]
         self.cache[key] = (sag, grad)
         return sag, grad
 
