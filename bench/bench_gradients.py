@@ -1,6 +1,7 @@
 """Cost of trajectory derivatives against the forward run (issue 14 item 7): the adjoint gradient of a tip-tracking
 cost over every step's inputs and P parameters, and the forward sensitivities to P parameters, each divided by the
-time of the plain forward run (GeneralizedAlpha.step, graphs replayed) of the same model, batch and steps.
+time of the plain forward run (initialize, then GeneralizedAlpha.step with graphs replayed) of the same model,
+batch and steps; each time is the fastest of --repeat runs.
 
 Targets: gradient / forward <= 3; sensitivities / forward <= 1 + 0.5 P. Model: the FF two-link arm (quarter turn
 of joint 1, passive damped elbow), parameters: the sectional stiffness, the elbow damping, the payload, the link
@@ -51,14 +52,18 @@ def parameters(model, hd, count):
     return all_params[:count]
 
 
-def timed(fn):
-    t0 = time.perf_counter()
-    out = fn()
-    wp.synchronize()
-    return time.perf_counter() - t0, out
+def timed(fn, repeat=1):
+    """(fastest of `repeat` wall times [s], last result)."""
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        wp.synchronize()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
 
 
-def forward_time(model, state, options, steps):
+def forward_time(model, state, options, steps, repeat):
     sim = GeneralizedAlpha(model, options)
     st = state.copy()
     sim.initialize(st)
@@ -67,15 +72,17 @@ def forward_time(model, state, options, steps):
     wp.synchronize()
 
     def run():
+        st.assign(state)
+        sim.initialize(st)
         for _ in range(steps):
             sim.step(st)
-    return timed(run)[0]
+    return timed(run, repeat)[0]
 
 
 def case(batch, args, options):
     model, state, hd = build(batch, args.elements, args.device)
     row = dict(batch=batch, n=model.n, steps=args.steps)
-    row["forward_s"] = forward_time(model, state, options, args.steps)
+    row["forward_s"] = forward_time(model, state, options, args.steps, args.repeat)
     outputs = [NodePoint(hd.tip_node, tuple(hd.tip_offset))]
     target = np.array([0.0, 3.0, 0.0])
     cost = TrackingCost(target)
@@ -83,14 +90,14 @@ def case(batch, args, options):
     ro = Rollout(model, options, outputs=outputs, params=parameters(model, hd, args.params),
                  checkpoint=args.checkpoint)
     warm_s, _ = timed(lambda: vjp(ro, *_run_and_cost(ro, state, cost, WARM_STEPS)))
-    grad_s, (gu, gth, _) = timed(lambda: vjp(ro, *_run_and_cost(ro, state, cost, args.steps)))
+    grad_s, (gu, gth, _) = timed(lambda: vjp(ro, *_run_and_cost(ro, state, cost, args.steps)), args.repeat)
     row.update(n_inputs=ro.n_inputs, n_params=ro.n_params, gradient_s=grad_s, gradient_warm_s=warm_s,
                gradient_ratio=grad_s / row["forward_s"])
     sens = {}
     for p in args.sens_params:
         rs = Rollout(model, options, outputs=outputs, params=parameters(model, hd, p))
         timed(lambda rs=rs: sensitivities(rs, state, steps=WARM_STEPS))
-        t, _ = timed(lambda rs=rs: sensitivities(rs, state, steps=args.steps))
+        t, _ = timed(lambda rs=rs: sensitivities(rs, state, steps=args.steps), args.repeat)
         sens[p] = dict(seconds=t, ratio=t / row["forward_s"], target=1 + 0.5 * p)
     row["sensitivities"] = sens
     assert np.all(np.isfinite(gu)) and np.all(np.isfinite(gth))
@@ -106,7 +113,8 @@ def _run_and_cost(ro, state, cost, steps):
 def table(rows, args) -> str:
     head = (f"# Gradient cost / forward cost (issue 14 item 7)\n\ndevice: {device_name(args.device)}; commit "
             f"{git_commit()}; model FF two-link, {args.elements} elements per link, dt {args.dt:g} s, "
-            f"{args.steps} steps, rho_inf 0.5; adjoint over every step's inputs and {args.params} parameters"
+            f"{args.steps} steps, rho_inf 0.5, fastest of {args.repeat} runs; adjoint over every step's inputs and "
+            f"{args.params} parameters"
             f"{'' if args.checkpoint is None else f', checkpoint every {args.checkpoint} steps'}\n\n")
     sp = args.sens_params
     cols = ["batch", "n", "forward [s]", "gradient [s]", "gradient / forward (target 3)"]
@@ -132,6 +140,7 @@ def main(argv=None) -> int:
     ap.add_argument("--params", type=int, default=2, help="parameters of the adjoint gradient (1..4)")
     ap.add_argument("--sens-params", default="1,2,4", help="parameter counts of the forward sensitivities")
     ap.add_argument("--checkpoint", type=int, default=None, help="adjoint checkpoint interval (default: store all)")
+    ap.add_argument("--repeat", type=int, default=3, help="timings are the fastest of this many runs")
     ap.add_argument("--out", default=OUT_DIR, help="output directory")
     args = ap.parse_args(argv)
     try:
