@@ -116,7 +116,8 @@ def test_heterogeneous_batch_matches_each_instance(rng, device):
 
 def test_tendon_and_rest_strain_input_matrices(rng, device):
     """F_tendon and F_strain against central differences of the assembled residual in the tension (about 3 N) and
-    the rest-strain inputs, at a random pose of a clamped beam with a tendon and curvature inputs."""
+    the rest-strain inputs, and K (with the tendon's configuration tangent), at a random pose of a clamped beam with
+    a tendon and curvature inputs."""
     b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
     beam = b.add_beam((0, 0, 0), (0.4, 0.0, 0.0), 3, Section.circle(0.02), Material(E=1e6, nu=0.45, rho=1100.0))
     b.add_joint("rigid", None, beam.first, position=(0, 0, 0))
@@ -129,6 +130,8 @@ def test_tendon_and_rest_strain_input_matrices(rng, device):
     lin = linearize(model, state)
     ev = Evaluator(model, state)
     nq, z = model.nq, np.zeros(model.nq)
+    fd_x = config_jacobian_fd(ev, pose, q, z, z, state.lam.numpy()[0])
+    np.testing.assert_allclose(lin.K[0], fd_x[:nq], atol=1e-7 * np.abs(fd_x[:nq]).max())
     for name, mat in (("tendon_tension", lin.F_tendon), ("strain_input", lin.F_strain)):
         base = getattr(state, name).numpy().copy()
         assert mat.shape == (1, nq, base.shape[1])
