@@ -29,6 +29,6 @@ __all__ = ["Drive", "SceneBuilder", "finalize_batch", "InputError", "Model", "St
            "__version__"]
 
 # ---- issue 14: derivatives (linearisation and modes) ----
-from flexwarp.derivatives import Linearization, Modes, linearize, modes  # noqa: E402
+from flexwarp.derivatives import DampedModes, Linearization, Modes, damped_modes, linearize, modes  # noqa: E402
 
-__all__ += ["linearize", "Linearization", "modes", "Modes"]
+__all__ += ["linearize", "Linearization", "modes", "Modes", "damped_modes", "DampedModes"]

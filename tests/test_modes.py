@@ -171,3 +171,25 @@ def test_modes_cli(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert len(data["frequencies_hz"]) == 3 and "f [Hz]" in text
     assert main(["modes", scene, "--count", "0"]) == 2
+
+
+def test_damped_modes(device):
+    """Damped pendulum: s = -c/(2 J_O) + i sqrt(m g l / J_O - (c/(2 J_O))^2); an undamped cantilever: the
+    undamped frequencies and zero damping ratios."""
+    from flexwarp.derivatives import damped_modes
+
+    b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    body = b.add_body(2.0, [0.03, 0.05, 0.04], position=(0.0, 0.0, -0.7))
+    b.add_joint("revolute", None, body, position=(0, 0, 0), axis=(0, 1, 0), damping=0.8)
+    model, state = b.finalize(device=device)
+    dm = damped_modes(model, state, count=2)
+    j_o, stiff, c = 0.05 + 2.0 * 0.7**2, 2.0 * 9.81 * 0.7, 0.8
+    ref = -c / (2 * j_o) + 1j * np.sqrt(stiff / j_o - (c / (2 * j_o)) ** 2)
+    np.testing.assert_allclose(dm.eigenvalues[0, 0], ref, rtol=1e-9)
+    np.testing.assert_allclose(dm.damping_ratio[0, 0], c / (2 * np.sqrt(stiff * j_o)), rtol=1e-9)
+    assert np.isnan(dm.eigenvalues[0, 1])
+    model, state = cantilever(16, "lumped")[0].finalize(device=device)
+    dm = damped_modes(model, state, count=6)
+    md = flexwarp.modes(model, state, count=6)
+    np.testing.assert_allclose(dm.frequencies[0], md.frequencies[0], rtol=1e-8)
+    assert np.abs(dm.damping_ratio).max() < 1e-7

@@ -3,6 +3,7 @@
 Linearisation and modes (docs/derivatives.md):
   linearize  Linearization, linearize: M, C, K, B and input matrices about a state
   modes      Modes, modes, modes_of: natural frequencies and mode shapes of the constrained system
+  damped_modes  DampedModes, damped_modes, damped_modes_of: complex eigenvalues and damping ratios
 
 Trajectory sensitivities and adjoint gradients (docs/derivatives_adjoint.md):
   step_jacobians  StepJacobians, StepLinearization: Jacobians of one converged generalized-alpha step
@@ -18,6 +19,7 @@ Trajectory sensitivities and adjoint gradients (docs/derivatives_adjoint.md):
 """
 from flexwarp.derivatives.adjoint import gradient, vjp
 from flexwarp.derivatives.costs import TrackingCost, point_distance_cost
+from flexwarp.derivatives.damped_modes import DampedModes, damped_modes, damped_modes_of
 from flexwarp.derivatives.inputs import InputMap
 from flexwarp.derivatives.linearize import Linearization, linearize
 from flexwarp.derivatives.modes import Modes, modes, modes_of
@@ -28,7 +30,7 @@ from flexwarp.derivatives.sensitivities import sensitivities
 from flexwarp.derivatives.static_sensitivity import static_sensitivity
 from flexwarp.derivatives.step_jacobians import StepJacobians, StepLinearization
 
-__all__ = ["Linearization", "linearize", "Modes", "modes", "modes_of"]
+__all__ = ["Linearization", "linearize", "Modes", "modes", "modes_of", "DampedModes", "damped_modes", "damped_modes_of"]
 __all__ += ["gradient", "vjp", "TrackingCost", "point_distance_cost", "InputMap", "JointCoord", "NodePoint",
             "Velocity", "Param", "ParamSet", "Rollout", "Tape", "sensitivities", "StepJacobians",
             "StepLinearization", "static_sensitivity"]
