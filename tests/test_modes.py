@@ -170,6 +170,9 @@ def test_modes_cli(tmp_path, capsys):
     text = capsys.readouterr().out
     data = json.loads(out.read_text())
     assert len(data["frequencies_hz"]) == 3 and "f [Hz]" in text
+    assert main(["modes", "examples/scenes/two_link.toml", "--static", "--damped", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert "damping ratio" in capsys.readouterr().out and len(data["damped"]["damping_ratio"]) == 6
     assert main(["modes", scene, "--count", "0"]) == 2
 
 

@@ -17,6 +17,7 @@ at their values at t = 0, damping left out), at the initial pose or, with --stat
 
   flexwarp modes examples/scenes/two_link.toml --static --count 6
   flexwarp modes arm.toml --static --json modes.json
+  flexwarp modes arm.toml --static --damped      # also complex eigenvalues and damping ratios
 
 Rigid-body (zero-frequency) modes are counted and left out unless --include-rigid; a negative frequency marks an
 unstable equilibrium. Exit codes: 0 ok, 2 bad input."""
@@ -29,6 +30,8 @@ def add_arguments(p):
                    "the scene's loads, driven coordinates held)")
     p.add_argument("--load-steps", type=positive_int, default=4, metavar="N", help="load steps of --static")
     p.add_argument("--include-rigid", action="store_true", help="list the rigid-body modes too")
+    p.add_argument("--damped", action="store_true", help="also the damped modes: complex eigenvalues, damping ratios "
+                   "(joint damping, gyroscopic terms)")
     p.add_argument("--json", metavar="FILE.json",
                    help="write frequencies, omega^2, mode shapes and labels as JSON (default: not written)")
     p.add_argument("--device", default="cpu", metavar="DEVICE", help="Warp device: cpu, cuda:0, ...")
@@ -44,8 +47,17 @@ def summary(md, instance: int = 0) -> dict:
                 shapes=md.shapes[instance][:, keep].T.tolist())
 
 
+def damped_table(dm, instance: int = 0) -> str:
+    lines = [f"{'mode':>4}  {'f [Hz]':>14}  {'damping ratio':>14}  {'Re s [1/s]':>12}  {'Im s [rad/s]':>12}"]
+    for i, s in enumerate(dm.eigenvalues[instance]):
+        if not np.isnan(s):
+            lines.append(f"{i + 1:>4}  {dm.frequencies[instance, i]:>14.6g}  {dm.damping_ratio[instance, i]:>14.6g}  "
+                         f"{s.real:>12.6g}  {s.imag:>12.6g}")
+    return "\n".join(lines)
+
+
 def run(args) -> int:
-    from flexwarp.derivatives import modes
+    from flexwarp.derivatives import damped_modes_of, linearize, modes_of
     from flexwarp.io import atomic
     from flexwarp.io.devices import check_device
     from flexwarp.io.scene_loader import load_scene
@@ -58,13 +70,23 @@ def run(args) -> int:
     model, state = builder.finalize(batch=1, device=device)
     if args.static:
         solve_static(model, state, load_steps=args.load_steps)
-    md = modes(model, state, count=args.count, include_rigid=args.include_rigid)
+    lin = linearize(model, state)
+    md = modes_of(lin, count=args.count, include_rigid=args.include_rigid)
+    dm = damped_modes_of(lin, count=args.count) if args.damped else None
     name = getattr(getattr(builder, "scene_info", None), "name", args.scene)
     where = "static equilibrium" if args.static else "initial pose"
     print(f"{name}: modes at the {where}")
     print(md.table(0))
+    if dm is not None:
+        print("damped modes:")
+        print(damped_table(dm))
     if args.json:
         data = dict(scene=str(args.scene), at=where, **summary(md))
+        if dm is not None:
+            keep = ~np.isnan(dm.eigenvalues[0])
+            data["damped"] = dict(frequencies_hz=dm.frequencies[0][keep].tolist(),
+                                  damping_ratio=dm.damping_ratio[0][keep].tolist(),
+                                  eigenvalues=[[z.real, z.imag] for z in dm.eigenvalues[0][keep]])
         atomic.write_text(args.json, json.dumps(data, indent=1) + "\n")
         print(f"wrote {args.json}")
     return EXIT_OK
