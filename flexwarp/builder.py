@@ -6,7 +6,7 @@ the same topology (`finalize_batch`); parameters identical across instances are 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import warp as wp
@@ -14,6 +14,7 @@ import warp as wp
 from flexwarp import se3np
 from flexwarp.drive_law import drive_law
 from flexwarp.errors import InputError
+from flexwarp.joint_rates import consistent_velocities
 from flexwarp.kernels.codes import DRIVE_LABELS, INERTIA_LABELS, JOINT_LABELS, DriveKind, JointType
 from flexwarp.model import WARP_DTYPES, Model, State
 from flexwarp.sections import Material, Section
@@ -123,6 +124,9 @@ class JointRecord:
     q0: np.ndarray  # initial coordinates [rad or m], (3,)
     qd0: np.ndarray  # initial rates [rad/s or m/s], (3,)
     name: str
+    # ---- joint spring-dampers (issue 17) ----
+    stiffness: np.ndarray = field(default_factory=lambda: np.zeros(3))  # k per coordinate [N m/rad or N/m], (3,)
+    rest: np.ndarray = field(default_factory=lambda: np.zeros(3))  # spring rest value q0 [rad or m], (3,)
 
     @property
     def ncoord(self) -> int:
@@ -317,10 +321,13 @@ class SceneBuilder:
 
     # ---- joints ----
     def add_joint(self, kind, parent, child, position=None, axis=(0, 0, 1), frame=None, pitch=0.0, drive=None,
-                  damping=0.0, q_init=None, name=None) -> int:
+                  damping=0.0, q_init=None, name=None, stiffness=0.0, rest=0.0, initial_rate=None) -> int:
         """Low pair between node `parent` (None = ground) and node `child`. The joint frame (world pose at the
         initial configuration) is `frame`, or built at `position` with local z along `axis`. drive: a Drive (or a
-        list, one per coordinate) for a driven joint; damping: viscous damping of passive coordinates."""
+        list, one per coordinate) for a driven joint; damping: viscous damping of passive coordinates.
+        stiffness, rest: a spring k (q - rest) on each passive coordinate [N m/rad or N/m; rad or m] (a number or
+        one per coordinate); initial_rate: the passive coordinates' rates at t = 0 [rad/s or m/s]; finalize gives
+        the child's side of the joint the consistent rigid velocity (flexwarp.joint_rates)."""
         if kind not in JOINT_LABELS:
             raise InputError(f"joint.type must be one of {JOINT_LABELS}, got {kind!r}")
         jtype = JointType.from_label(kind)
@@ -368,7 +375,33 @@ class SceneBuilder:
                                        ca=ca, cb=cb, damping=damp,
                                        drive=drives[0].code if drives else DriveKind.PASSIVE, drive_params=dp,
                                        q0=q0, qd0=qd0, name=name or f"joint{len(self.joints)}"))
+        self._joint_spring_and_rate(len(self.joints) - 1, stiffness, rest, initial_rate)
         return len(self.joints) - 1
+
+    # ---- joint spring-dampers and initial rates (issue 17) ----
+    def _joint_spring_and_rate(self, j, stiffness, rest, initial_rate):
+        jt = self.joints[j]
+        k = jt.ncoord
+        given = {"stiffness": stiffness, "rest": rest, "initial_rate": initial_rate}
+        for key, val in given.items():
+            number = isinstance(val, (int, float, np.integer, np.floating)) and not isinstance(val, (bool, np.bool_))
+            if val is None or (number and val == 0):
+                continue
+            if k == 0:
+                raise InputError(f"joint.{key}: a rigid joint has no coordinate")
+            if jt.drive != DriveKind.PASSIVE:
+                raise InputError(f"joint.{key}: only passive coordinates take one (this joint is driven)")
+            arr = np.full(k, float(val)) if number and math.isfinite(val) else _vec(f"joint.{key}", val, k)
+            if key == "stiffness" and np.any(arr < 0):
+                raise InputError(f"joint.stiffness must be >= 0, got {val!r}")
+            {"stiffness": jt.stiffness, "rest": jt.rest, "initial_rate": jt.qd0}[key][:k] = arr
+
+    def set_joint_rate(self, joint, rate):
+        """Initial rates of a passive joint's coordinates [rad/s or m/s] (as add_joint(initial_rate=...))."""
+        if not (isinstance(joint, (int, np.integer)) and 0 <= joint < len(self.joints)):
+            raise InputError(f"joint must be an index in 0..{len(self.joints) - 1}, got {joint!r}")
+        self.joints[joint].qd0[:] = 0.0
+        self._joint_spring_and_rate(joint, 0.0, 0.0, rate)
 
     def _check_node(self, field_name, node):
         if not (isinstance(node, (int, np.integer)) and 0 <= node < len(self.node_pose)):
@@ -422,6 +455,8 @@ class SceneBuilder:
             joint_axes=stack([j.axes for j in self.joints], (6, 3)),
             joint_damping=stack([j.damping for j in self.joints], (3,)),
             drive_params=dp,
+            joint_stiffness=stack([j.stiffness for j in self.joints], (3,)),  # issue 17: joint springs
+            joint_rest=stack([j.rest for j in self.joints], (3,)),
         )
 
     def topology(self) -> dict:
@@ -445,7 +480,8 @@ class SceneBuilder:
         topo = self.topology()
         nq = 6 * topo["n_node"] + topo["n_jcoord"]
         v = np.zeros(nq)
-        for i, vel in enumerate(self.node_vel):
+        passive = [j for j, adr in enumerate(topo["joint_coord_adr"]) if adr >= 0]
+        for i, vel in enumerate(consistent_velocities(self, passive)):  # issue 17: joint rates
             v[6 * i : 6 * i + 6] = vel
         q = np.zeros(max(topo["n_jcoord"], 1))
         for j, adr in zip(self.joints, topo["joint_coord_adr"]):

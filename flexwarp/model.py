@@ -43,6 +43,8 @@ class Model:
       joint_axes: A (6 x 3, k columns used), (*, nj).
       joint_damping: viscous damping on each passive coordinate [N m s/rad or N s/m], (*, nj) vec3.
       drive_params: (q0, amplitude, duration or rate, phase) per joint coordinate, (*, 3 nj) vec4.
+      joint_stiffness: spring stiffness k on each passive coordinate [N m/rad or N/m], (*, nj) vec3 (issue 17).
+      joint_rest: spring rest value q0 of each passive coordinate [rad or m], (*, nj) vec3 (issue 17).
     """
 
     batch: int
@@ -71,6 +73,10 @@ class Model:
     joint_axes: wp.array
     joint_damping: wp.array
     drive_params: wp.array
+    # ---- joint spring-dampers (issue 17) ----
+    joint_stiffness: wp.array
+    joint_rest: wp.array
+    # ----
     names: dict = field(default_factory=dict)
 
     @property
@@ -165,4 +171,6 @@ WARP_DTYPES = {
     "joint_axes": mat63d,
     "joint_damping": wp.vec3d,
     "drive_params": wp.vec4d,
+    "joint_stiffness": wp.vec3d,  # issue 17: joint springs
+    "joint_rest": wp.vec3d,
 }

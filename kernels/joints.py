@@ -1,6 +1,6 @@
 """Joint rows: the constraint Phi = log(exp(-A q) C_A^{-1} H_A^{-1} H_B C_B) and its gradient blocks (formulation
 Sec. 4.2), the multiplier forces on the nodes, and the passive coordinates' rows (multiplier force, viscous
-damping, applied force). Driven coordinates follow kernels.drive_law. Storage and coefficients: see
+damping, spring k (q - q0), applied force). Driven coordinates follow kernels.drive_law. Storage and coefficients: see
 flexwarp.kernels (package docstring)."""
 import warp as wp
 
@@ -76,6 +76,8 @@ def joints(
     joint_frame_child: wp.array2d(dtype=wp.mat44d),
     joint_axes: wp.array2d(dtype=mat63d),
     joint_damping: wp.array2d(dtype=wp.vec3d),
+    joint_stiffness: wp.array2d(dtype=wp.vec3d),
+    joint_rest: wp.array2d(dtype=wp.vec3d),
     drive_params: wp.array2d(dtype=wp.vec4d),
     n_node: int,
     nq: int,
@@ -92,6 +94,7 @@ def joints(
     joint_force_in: wp.array2d(dtype=wp.float64),
     drive_target_in: wp.array2d(dtype=wp.vec3d),
     res_scale: wp.float64,
+    k_scale: wp.float64,
     c_scale: wp.float64,
     acc_level: int,
     fd_eps: wp.float64,
@@ -160,14 +163,18 @@ def joints(
             cpl_row_out[pc, zrow + k, b] = matrow(bbt, k)
     if kind == wp.static(DriveKind.PASSIVE.value):
         damp = joint_damping[b % joint_damping.shape[0], j]
+        stiff = joint_stiffness[b % joint_stiffness.shape[0], j]
+        rest = joint_rest[b % joint_rest.shape[0], j]
         btl = wp.transpose(bq) * lam
         for c in range(ncoord):
             col = nq_node + adr + c
             qdot = v_in[b, col]
-            # joint row: B_q^T lambda + c qdot - tau = 0
-            resid_out[b, col] = resid_out[b, col] + res_scale * (btl[c] + damp[c] * qdot - joint_force_in[b, adr + c])
+            # joint row: B_q^T lambda + c qdot + k (q - q0) - tau = 0 (spring-damper on the coordinate)
+            spring = stiff[c] * (q[c] - rest[c])
+            resid_out[b, col] = resid_out[b, col] + res_scale * (btl[c] + damp[c] * qdot + spring
+                                                                 - joint_force_in[b, adr + c])
             zc = adr + c
-            border_out[zc, zc, b] = border_out[zc, zc, b] + c_scale * damp[c]
+            border_out[zc, zc, b] = border_out[zc, zc, b] + c_scale * damp[c] + k_scale * stiff[c]
             for k in range(6):
                 border_out[zc, zrow + k, b] = bq[k, c]
                 border_out[zrow + k, zc, b] = bq[k, c]

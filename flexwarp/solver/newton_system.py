@@ -43,9 +43,10 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
         wp.launch(joints.joints, dim=(model.n_joint, b),
                   inputs=[model.joint_parent, model.joint_child, model.joint_ncoord, model.joint_coord_adr,
                           model.joint_drive, model.joint_frame_parent, model.joint_frame_child, model.joint_axes,
-                          model.joint_damping, model.drive_params, model.n_node, model.nq, model.n_jcoord, ws.active,
+                          model.joint_damping, model.joint_stiffness, model.joint_rest, model.drive_params,
+                          model.n_node, model.nq, model.n_jcoord, ws.active,
                           pose, tan, q, v, lam, state.time, f(time_offset), state.joint_force, state.drive_target,
-                          f(res_scale), f(c_scale), acc_level, f(fd_eps)],
+                          f(res_scale), f(k_scale), f(c_scale), acc_level, f(fd_eps)],
                   outputs=[ws.resid, ws.cpl_col, ws.cpl_row, ws.border], device=dev)
 
 
