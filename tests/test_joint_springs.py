@@ -111,7 +111,7 @@ def test_torsional_spring_pendulum_static_deflection_matches_the_closed_form(dev
         b.add_joint("revolute", None, node, position=(0, 0, 0), axis=(0, 1, 0), stiffness=k)
         model, state = b.finalize(device=device)
         solve_static(model, state, load_steps=1, max_iter=100)
-        theta = brentq(lambda th: k * th - m * g * arm * math.cos(th), 0.0, math.pi / 2)
+        theta = brentq(lambda th, k=k: k * th - m * g * arm * math.cos(th), 0.0, math.pi / 2)
         # axis +y: a positive rotation tips +x downwards
         assert state.q.numpy()[0, 0] == pytest.approx(theta, rel=1e-10)
 

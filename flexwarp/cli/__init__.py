@@ -18,6 +18,7 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 
 import flexwarp
 from flexwarp.errors import InputError
@@ -81,6 +82,7 @@ def main(argv=None) -> int:
         return EXIT_INPUT
     except SystemExit as e:  # --help, --version
         return e.code if isinstance(e.code, int) else EXIT_OK
+    warnings.formatwarning = lambda msg, cat, *a, **k: f"flexwarp {mod.NAME}: warning: {msg}\n"  # one line (issue 17)
     try:
         from flexwarp.runtime import init_warp
 

@@ -139,7 +139,12 @@ JOINT = Table("joint", (
     Field("q_init", "coordinates", ROTATION_OR_TRANSLATION, OPTIONAL,
           doc="a passive coordinate's value at the initial configuration (nothing is moved; default: 0)"),
     Field("qdot_init", "coordinates", "rad/s or m/s", OPTIONAL,
-          doc="a passive coordinate's initial rate (make the node velocities consistent; default: 0)"),
+          doc="a passive coordinate's initial rate (default: 0); the nodes on the child's side get the consistent "
+              "rigid velocity (a tree of joints; not in a closed loop)"),
+    # ---- joint spring-dampers (issue 17) ----
+    Field("stiffness", "coordinates", "N m/rad or N/m", 0.0, low=0.0,
+          doc="spring k (q - rest) on passive coordinates"),
+    Field("rest", "coordinates", ROTATION_OR_TRANSLATION, 0.0, doc="the spring's rest value of each coordinate"),
 ), doc="A low pair between `parent` and `child`; the joint frame sits at `position` with local z along `axis`.",
     array=True)
 

@@ -169,7 +169,7 @@ def _joint_coordinates(sc, w, it, f, kind, k):
     """(damping, drive, q_init, qdot_init) of a joint table with k coordinates."""
     ctx = sc.ctx
     if kind == "rigid":
-        for key in ("damping", "q_init", "qdot_init", "drive"):
+        for key in ("damping", "q_init", "qdot_init", "drive", "stiffness", "rest"):
             if key in it:
                 raise ctx.expected(w / key, f"no {key}: a rigid joint has no coordinate", it[key])
     coords = {}
@@ -188,6 +188,17 @@ def _joint_coordinates(sc, w, it, f, kind, k):
     elif isinstance(damping, np.ndarray) and k == 0:
         damping = 0.0
     return damping, drive, coords.get("q_init"), qdot
+
+
+def _joint_springs(sc, w, it, joint, k):
+    """stiffness and rest of a passive joint's coordinates (issue 17: joint spring-dampers)."""
+    for key, arr in (("stiffness", joint.stiffness), ("rest", joint.rest)):
+        if key not in it:
+            continue
+        if "drive" in it:
+            raise sc.ctx.expected(w / key, f"no {key} on a driven joint (only passive coordinates have springs)",
+                                  it[key])
+        arr[:k] = read_declared_coordinates(sc.ctx, w / key, it[key], k, schema.JOINT[key])
 
 
 def _read_joint(sc, i, it, joint_names):
@@ -213,6 +224,7 @@ def _read_joint(sc, i, it, joint_names):
         b.joints[jid].damping[:k] = damping
     if qdot is not None:
         b.joints[jid].qd0[:k] = qdot
+    _joint_springs(sc, w, it, b.joints[jid], k)
     sc.info.joint_where.append(f"{w} {name!r}")
     sc.attached.update([child] + ([parent] if parent is not None else []))
 

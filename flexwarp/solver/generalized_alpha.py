@@ -14,7 +14,7 @@ from flexwarp.kernels import joint_charts
 from flexwarp.kernels.codes import CHARTED_JOINTS, DriveKind
 from flexwarp.model import Model, State
 from flexwarp.solver.newton_system import assemble, linear_solve
-from flexwarp.solver.options import SolverOptions, alpha_coefficients
+from flexwarp.solver.options import SolverOptions, alpha_coefficients, warn_undamped_constraints
 from flexwarp.solver.workspace import Workspace
 
 
@@ -27,6 +27,7 @@ class GeneralizedAlpha:
     def __init__(self, model: Model, options: SolverOptions):
         self.model = model
         self.options = options
+        warn_undamped_constraints(options, model.n_joint)  # issue 17
         self.ws = Workspace(model)
         self.am, self.af, self.gamma, self.beta = alpha_coefficients(options.rho_inf)
         h = options.dt

@@ -1,6 +1,7 @@
 """Options of the generalized-alpha solver, declared once (SOLVER_FIELDS), and its coefficients (Sec. 5.1)."""
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,3 +56,18 @@ class SolverOptions:
         if isinstance(self.dt, np.floating):
             self.dt = float(self.dt)
         check_fields("SolverOptions", SOLVER_FIELDS, self)
+
+
+# ---- set-up warning (issue 17) ----
+class UndampedConstraintWarning(UserWarning):
+    """rho_inf = 1 (no numerical damping) with joint constraints (formulation Sec. 5.3)."""
+
+
+def warn_undamped_constraints(options: SolverOptions, n_joint: int):
+    """One warning when rho_inf = 1 meets joint constraints: the index-3 iteration then keeps a growing period-2h
+    oscillation of accelerations and multipliers (formulation Sec. 5.3; bench/stability.py case 5)."""
+    if options.rho_inf >= 1.0 and n_joint > 0:
+        warnings.warn(f"rho_inf = 1 with {n_joint} joint(s): no numerical damping of the constraint's period-2h "
+                      "oscillation, which grows until Newton fails (a passive pendulum after ~9 s); use rho_inf <= 0.9 "
+                      "(see bench/stability.py case 5 and docs/formulation.md Sec. 5.3)", UndampedConstraintWarning,
+                      stacklevel=3)
