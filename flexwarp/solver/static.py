@@ -1,5 +1,6 @@
 """Static equilibrium by Newton with load stepping and an increment limiter (formulation Sec. 2.3 caveat),
-optionally with passive joint coordinates held at their current values."""
+optionally with passive joint coordinates held at their current values; or by the globalised mixed Newton with a
+line search, or by arc length (Sec. 11.3-11.6, flexwarp.solver.static_paths)."""
 from __future__ import annotations
 
 import numpy as np
@@ -68,11 +69,22 @@ def _load_step(model: Model, ws: Workspace, state: State, held: wp.array, n_held
 
 
 def solve_static(model: Model, state: State, load_steps: int = 1, max_iter: int = 50, tol: float = 1e-10,
-                 max_rotation: float = 0.3, hold=None):
+                 max_rotation: float = 0.3, hold=None, method: str = "newton", **options):
     """Static equilibrium under gravity and node loads by Newton with load stepping (load_factor k/N) and an
     increment limiter (Sec. 2.3 caveat). hold: None, "passive" or a sequence of joint indices; the passive
     coordinates of those joints keep their current values (their Newton increments are zero), as if they were
-    driven there. Returns the iterations used per load step; raises if not converged."""
+    driven there. Returns the iterations used per load step; raises if not converged.
+
+    method: "newton" (the above), "line_search" or "arc_length" (Sec. 11; flexwarp.solver.static_paths): the
+    mixed Newton with a per-instance line search and adaptive load steps, or the arc-length path from load
+    factor 0 to the state's load factor through limit points. These return a StaticResult (converged, status,
+    the load-deflection path) and do not raise: an instance that fails keeps its last converged state and gets a
+    Status code in state.status. max_rotation applies to "newton" only. options: mixed (True), and for
+    "arc_length" max_steps, psi, target_iterations (flexwarp.solver.static_arc.solve_arc_length)."""
+    if method != "newton":
+        return _solve_globalised(model, state, load_steps, max_iter, tol, hold, method, options)
+    if options:
+        raise InputError(f"solve_static: options {sorted(options)} need method 'line_search' or 'arc_length'")
     held = held_coordinates(model, hold)
     ws = Workspace(model)
     dev = model.device
@@ -86,3 +98,29 @@ def solve_static(model: Model, state: State, load_steps: int = 1, max_iter: int 
             raise RuntimeError(f"static solve did not converge at load step {k}/{load_steps}")
         iters.append(used)
     return iters
+
+
+# ---- globalised statics (issue 17; formulation Sec. 11) ----
+METHODS = ("newton", "line_search", "arc_length")
+
+
+def _solve_globalised(model, state, load_steps, max_iter, tol, hold, method, options):
+    from flexwarp.solver.static_arc import solve_arc_length
+    from flexwarp.solver.static_paths import solve_line_search
+    from flexwarp.solver.static_system import StaticSystem
+
+    if method not in METHODS:
+        raise InputError(f"solve_static: method must be one of {list(METHODS)}, got {method!r}")
+    if not (isinstance(load_steps, (int, np.integer)) and load_steps >= 1):
+        raise InputError(f"solve_static: load_steps must be an integer >= 1, got {load_steps!r}")
+    mixed = options.pop("mixed", True)
+    allowed = {"line_search": set(), "arc_length": {"max_steps", "psi", "target_iterations"}}[method]
+    if set(options) - allowed:
+        raise InputError(f"solve_static: unknown options {sorted(set(options) - allowed)} for method {method!r}")
+    system = StaticSystem(model, state, held_coordinates(model, hold), mixed=mixed)
+    if method == "line_search":
+        result = solve_line_search(system, load_steps, max_iter, tol)
+    else:
+        result = solve_arc_length(system, load_steps, max_iter, tol, **options)
+    state.status.assign(wp.array(result.status.astype(np.int32), dtype=int, device=model.device))
+    return result
