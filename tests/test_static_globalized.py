@@ -2,48 +2,22 @@
 cantilever against the elastica (Bisshopp & Drucker 1945, computed here with SciPy's solve_bvp) at order 2 in the
 element size, arc length through the snap-through of a von Mises truss against its closed form, the 45-degree
 bend against the published table, held coordinates against the legacy solver, and per-instance independence."""
-import math
-
 import numpy as np
 import pytest
-from scipy.integrate import solve_bvp
-from scipy.optimize import brentq
 from test_beam_static import BEND45, bend45_poses, cantilever
 from test_static_hold import ff_arm
 
-from flexwarp.builder import SceneBuilder, finalize_batch
+from flexwarp.builder import finalize_batch
 from flexwarp.errors import InputError
 from flexwarp.kernels.codes import Status
-from flexwarp.sections import Section
 from flexwarp.solver import solve_static
+from flexwarp.verify import static_robustness as cases
+from flexwarp.verify.static_robustness import elastica_tip, stiff_cantilever, truss_load, von_mises_truss
+
+H = cases.TRUSS_RISE
 
 
 # ---- stiff-axial cantilever (EA L^2 / EI = 1e7) under a tip dead force P L^2 / EI = 10 ----
-def elastica_tip(alpha):
-    """Tip (x, y) / L of the inextensible elastica under a transverse tip dead force alpha = P L^2 / EI:
-    theta'' = alpha cos(theta), theta(0) = 0, theta'(1) = 0, x' = cos(theta), y' = sin(theta) (SciPy solve_bvp,
-    continued in alpha)."""
-    s = np.linspace(0, 1, 201)
-    guess = np.vstack([np.zeros_like(s), np.zeros_like(s), s, np.zeros_like(s)])
-    sol = None
-    for a in np.linspace(alpha / 8, alpha, 8):
-        sol = solve_bvp(lambda s, u, a=a: np.vstack([u[1], a * np.cos(u[0]), np.cos(u[0]), np.sin(u[0])]),
-                        lambda u0, u1: np.array([u0[0], u1[1], u0[2], u0[3]]), s,
-                        guess if sol is None else sol.sol(s), tol=1e-9, bc_tol=1e-12, max_nodes=100000)
-        assert sol.success
-    return np.array([sol.y[2, -1], sol.y[3, -1]])
-
-
-def stiff_cantilever(elements, p=10.0, ratio=1e7):
-    """L = 1, EI = 1, EA = ratio (GA = EA / 2.6), tip dead force -p along y."""
-    b = SceneBuilder(gravity=(0, 0, 0))
-    k = np.diag([ratio, ratio / 2.6, ratio / 2.6, 1.0, 1.0, 1.0])
-    beam = b.add_beam((0, 0, 0), (1.0, 0, 0), elements, Section.user(k, np.eye(6)), None)
-    b.add_joint("rigid", None, beam.first, position=(0, 0, 0))
-    b.add_load(beam.last, force=(0, -p, 0))
-    return b, beam
-
-
 def test_stiff_axial_cantilever_matches_the_elastica_at_order_two_in_20_load_steps(device):
     ref = elastica_tip(10.0)
     tips = {}
@@ -75,31 +49,8 @@ def test_the_legacy_newton_needs_more_than_20_load_steps_there(device):
 
 
 # ---- von Mises truss: snap-through by arc length ----
-A, H, EA_BAR = 1.0, 0.1, 1e4
-L0 = math.hypot(A, H)
-
-
-def truss_load(w):
-    """Apex load of the pin-jointed two-bar truss at apex deflection w (bars of engineering strain)."""
-    ln = np.hypot(A, H - w)
-    return 2 * EA_BAR * (L0 - ln) / L0 * (H - w) / ln
-
-
-def von_mises_truss(p):
-    b = SceneBuilder(gravity=(0, 0, 0))
-    sec = Section.user(np.diag([EA_BAR, EA_BAR, EA_BAR, 1.0, 1.0, 1.0]), np.eye(6))
-    left = b.add_beam((-A, 0, 0), (0, H, 0), 1, sec, None)
-    right = b.add_beam((A, 0, 0), (0, H, 0), 1, sec, None)
-    b.add_joint("revolute", None, left.first, position=(-A, 0, 0))
-    b.add_joint("revolute", None, right.first, position=(A, 0, 0))
-    b.add_joint("revolute", left.last, right.last, position=(0, H, 0))
-    b.add_load(left.last, force=(0, -p, 0))
-    return b, left.last
-
-
 def test_arc_length_follows_the_von_mises_truss_through_snap_through(device):
-    w_lim = brentq(lambda w: (truss_load(w + 1e-7) - truss_load(w - 1e-7)), 1e-3, H)
-    p_lim = truss_load(w_lim)
+    w_lim, p_lim = cases.truss_limit()
     p_ref = 1.5 * truss_load(2.5 * H)  # beyond the limit load: reached on the far branch only
     b, apex = von_mises_truss(p_ref)
     model, state = b.finalize(device=device)
@@ -121,8 +72,7 @@ def test_arc_length_follows_the_von_mises_truss_through_snap_through(device):
     assert extremum(k_bottom) == pytest.approx(-p_lim, rel=2e-3)  # the mirrored limit point (w = 2H - w_lim)
     assert np.all(np.diff(w[:-1]) > 0) and w[-1] > 2 * H  # the last point: brought back to the target
     assert lam[-1] == 1.0
-    w_far = brentq(lambda w: truss_load(w) - p_ref, 2 * H, 10 * H)
-    assert w[-1] == pytest.approx(w_far, abs=1e-9)
+    assert w[-1] == pytest.approx(cases.truss_far_branch(p_ref), abs=1e-9)
 
 
 # ---- the published 45-degree bend and the held coordinates ----
