@@ -123,3 +123,20 @@ def test_bad_method_or_options_are_one_line_input_errors(device):
         with pytest.raises(InputError, match=words) as e:
             solve_static(model, state, **kwargs)
         assert "\n" not in str(e.value)
+
+
+def test_load_control_past_the_limit_point_continues_by_arc_length(device):
+    p_ref = 1.5 * float(truss_load(2.5 * H))
+    b, apex = von_mises_truss(p_ref)
+    model, state = b.finalize(batch=2, device=device)
+    state.load_factor.assign(np.array([1.0, 0.5 * cases.truss_limit()[1] / p_ref]))  # beyond / below the limit
+    res = solve_static(model, state, load_steps=10, method="line_search")
+    assert res.converged.all() and res.method == "line_search+arc_length"
+    w = H - state.pose.numpy()[:, apex, 1, 3]
+    assert w[0] == pytest.approx(cases.truss_far_branch(p_ref), abs=1e-9)
+    # below the limit load: load control alone, on the near branch
+    assert truss_load(w[1]) == pytest.approx(0.5 * cases.truss_limit()[1], rel=1e-9) and w[1] < H
+    model, state = b.finalize(device=device)
+    res = solve_static(model, state, load_steps=10, method="line_search", continuation=False)
+    assert not res.converged[0] and state.status.numpy()[0] == Status.NOT_CONVERGED
+    assert state.load_factor.numpy()[0] < cases.truss_limit()[1] / p_ref  # stopped below the limit load

@@ -79,8 +79,10 @@ def solve_static(model: Model, state: State, load_steps: int = 1, max_iter: int 
     mixed Newton with a per-instance line search and adaptive load steps, or the arc-length path from load
     factor 0 to the state's load factor through limit points. These return a StaticResult (converged, status,
     the load-deflection path) and do not raise: an instance that fails keeps its last converged state and gets a
-    Status code in state.status. max_rotation applies to "newton" only. options: mixed (True), and for
-    "arc_length" max_steps, psi, target_iterations (flexwarp.solver.static_arc.solve_arc_length)."""
+    Status code in state.status. max_rotation applies to "newton" only. options: mixed (True); for
+    "line_search" continuation (True: instances whose load steps fail, as past a limit point, are solved again
+    from their initial state by arc length); for "arc_length" max_steps, psi, target_iterations
+    (flexwarp.solver.static_arc.solve_arc_length)."""
     if method != "newton":
         return _solve_globalised(model, state, load_steps, max_iter, tol, hold, method, options)
     if options:
@@ -106,7 +108,7 @@ METHODS = ("newton", "line_search", "arc_length")
 
 def _solve_globalised(model, state, load_steps, max_iter, tol, hold, method, options):
     from flexwarp.solver.static_arc import solve_arc_length
-    from flexwarp.solver.static_paths import solve_line_search
+    from flexwarp.solver.static_paths import merge_results, solve_line_search
     from flexwarp.solver.static_system import StaticSystem
 
     if method not in METHODS:
@@ -114,12 +116,19 @@ def _solve_globalised(model, state, load_steps, max_iter, tol, hold, method, opt
     if not (isinstance(load_steps, (int, np.integer)) and load_steps >= 1):
         raise InputError(f"solve_static: load_steps must be an integer >= 1, got {load_steps!r}")
     mixed = options.pop("mixed", True)
+    continuation = options.pop("continuation", True) if method == "line_search" else False
     allowed = {"line_search": set(), "arc_length": {"max_steps", "psi", "target_iterations"}}[method]
     if set(options) - allowed:
         raise InputError(f"solve_static: unknown options {sorted(set(options) - allowed)} for method {method!r}")
     system = StaticSystem(model, state, held_coordinates(model, hold), mixed=mixed)
     if method == "line_search":
+        start, target = system.snapshot(), state.load_factor.numpy().copy()
         result = solve_line_search(system, load_steps, max_iter, tol)
+        retry = ~result.converged
+        if continuation and retry.any():  # past a limit point load control has no path: arc length from the start
+            system.restore(start, retry)
+            system.set_load(np.where(retry, target, state.load_factor.numpy()))
+            result = merge_results(result, solve_arc_length(system, load_steps, max_iter, tol, part=retry), retry)
     else:
         result = solve_arc_length(system, load_steps, max_iter, tol, **options)
     state.status.assign(wp.array(result.status.astype(np.int32), dtype=int, device=model.device))

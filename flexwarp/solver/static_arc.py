@@ -71,20 +71,23 @@ def _correct(sysm, run, lam, xp, dl_p, psi, max_iter, tol):
 
 
 def solve_arc_length(sysm: StaticSystem, load_steps: int, max_iter: int, tol: float, max_steps: int | None = None,
-                     psi: float = 0.0, target_iterations: int = 5):
+                     psi: float = 0.0, target_iterations: int = 5, part: np.ndarray | None = None):
     """Follows the equilibrium path from load factor 0 to the state's load factor (the target), through limit
     points, by arc length: the first ds is that of the load increment target/load_steps along the initial
     tangent; after each step ds *= clip(sqrt(target_iterations / iterations), 0.5, 2), a failed step is retried
     from the last converged point with ds/2 (down to 1e-4 of the first). The first point past the target is
-    brought back to it by the line-search Newton at fixed load. At most max_steps (default 50 load_steps) steps."""
+    brought back to it by the line-search Newton at fixed load. At most max_steps (default 50 load_steps) steps.
+    part: the instances to solve (default all); the others are left untouched (converged False in the result)."""
     s = sysm.state
     target = s.load_factor.numpy().copy()
     b = len(target)
+    part = np.ones(b, bool) if part is None else np.asarray(part, bool)
     max_steps = 50 * load_steps if max_steps is None else int(max_steps)
-    lam = np.zeros(b)
+    lam = np.where(part, 0.0, target)
     sysm.set_load(lam)
-    conv0, dead, _ = newton_line_search(sysm, np.ones(b, bool), max_iter, tol)
+    conv0, dead, _ = newton_line_search(sysm, part, max_iter, tol)
     status = _fail_status(dead, np.zeros(b, int))
+    dead |= ~part
     path = _Path(sysm, lam)
     done = (target == 0) & ~dead
     sign0 = np.sign(target)
@@ -127,4 +130,4 @@ def solve_arc_length(sysm: StaticSystem, load_steps: int, max_iter: int, tol: fl
             status = _fail_status(f2, status)
     status = _fail_status(~done & ~dead, status)
     sysm.set_load(lam)
-    return path.result("arc_length", done, status)
+    return path.result("arc_length", done & part, status)

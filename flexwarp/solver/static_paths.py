@@ -157,3 +157,24 @@ def solve_line_search(sysm: StaticSystem, load_steps: int, max_iter: int, tol: f
         done |= conv & (lam == target)
     sysm.set_load(np.where(done, target, lam))
     return path.result("line_search", done, status)
+
+
+def merge_results(first: StaticResult, second: StaticResult, mask: np.ndarray) -> StaticResult:
+    """`first` with the instances in mask replaced by `second` (paths padded with NaN, iterations with 0)."""
+    def pad(a, k, fill):
+        if a.shape[0] >= k:
+            return a
+        return np.concatenate([a, np.full((k - a.shape[0],) + a.shape[1:], fill, dtype=a.dtype)])
+
+    k = max(len(first.load_factor), len(second.load_factor))
+    paths = {}
+    for name in ("load_factor", "positions", "q"):
+        a, b = pad(getattr(first, name), k, np.nan), pad(getattr(second, name), k, np.nan)
+        sel = mask.reshape((1, -1) + (1,) * (a.ndim - 2))
+        paths[name] = np.where(sel, b, a)
+    ia = pad(np.array(first.iterations, int).reshape(-1, len(mask)), k - 1, 0)
+    ib = pad(np.array(second.iterations, int).reshape(-1, len(mask)), k - 1, 0)
+    iters = list(np.where(mask[None, :], ib, ia))
+    method = f"{first.method}+{second.method}"
+    return StaticResult(method, np.where(mask, second.converged, first.converged),
+                        np.where(mask, second.status, first.status), iters, **paths)
