@@ -1,4 +1,6 @@
-"""Static Newton update with a step limiter (formulation Sec. 2.3 caveat) and the rows of held coordinates."""
+"""Static Newton update with a step limiter (formulation Sec. 2.3 caveat) and the rows of held coordinates; the
+globalised statics of Sec. 11: the mixed (MIP) geometric stiffness and iterated sectional forces, trial points of
+per-instance step lengths, the load column of arc length and its bordered increment."""
 import warp as wp
 
 from flexwarp.kernels import lie

@@ -74,6 +74,14 @@ def parse(argv):
 
 
 def main(argv=None) -> int:
+    previous = warnings.formatwarning  # one-line warnings for this command only (issue 17)
+    try:
+        return _main(argv)
+    finally:
+        warnings.formatwarning = previous
+
+
+def _main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         mod, args = parse(argv)

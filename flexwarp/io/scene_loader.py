@@ -10,7 +10,7 @@ from it) in docs/scene_format.md; in short::
     [[beam]]     name, start, end, elements, section, material, normal, start_at, end_at
     [[mass]]     at, mass, inertia, offset                    (payloads on a node)
     [[joint]]    name, type, parent ("ground" or a node), child, position, axis, pitch, damping, q_init,
-                 qdot_init, drive = {type = ..., ...}
+                 qdot_init, drive = {type = ..., ...}, stiffness, rest
     [[load]]     at, force, moment
     [initial]    omega, point, [[initial.velocity]] at, linear, angular
     [record]     frames = ["link2.end", ...], every
