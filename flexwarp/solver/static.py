@@ -97,7 +97,8 @@ def solve_static(model: Model, state: State, load_steps: int = 1, max_iter: int 
         state.load_factor.assign(wp.array(base * k / load_steps, dtype=wp.float64, device=dev))
         used = _load_step(model, ws, state, held_arr, int(held.size), max_iter, tol, max_rotation)
         if used is None:
-            raise RuntimeError(f"static solve did not converge at load step {k}/{load_steps}")
+            raise RuntimeError(f"static solve did not converge at load step {k}/{load_steps} (method='line_search' "
+                               "globalises Newton, method='arc_length' follows limit points)")
         iters.append(used)
     return iters
 
