@@ -58,8 +58,8 @@ def solve(builder, batch, device, method, steps, opts):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = solve_static(model, state, load_steps=steps, method=method, **opts)
-    its = np.array(res.iterations).sum(axis=0) if res.iterations else np.zeros(batch)
-    return int(res.converged.sum()), int(res.steps.max()), int(its.max()), time.perf_counter() - t0, state, res
+    return int(res.converged.sum()), int(res.steps.max()), int(res.assemblies.max()), time.perf_counter() - t0, \
+        state, res
 
 
 def cantilever_rows(batch, device, ref):
@@ -112,7 +112,7 @@ def bend_rows(batch, device):
 def table(rows, batch, device) -> str:
     head = [f"device: {device_name(device)}; commit {git_commit()}; batch {batch} (copies of each case); "
             "tol 1e-10 on max |dx|; max_iter 50 per load step", "",
-            "| case | method | load steps given | instances converged | steps accepted | Newton assemblies | "
+            "| case | method | load steps given | instances converged | steps accepted | Newton assemblies (all) | "
             "against the reference | wall [s] |", "|---|---|---|---|---|---|---|---|"]
     for case, method, opts, steps, ok, acc, its, err, wall in rows:
         name = method + (" (no MIP)" if opts.get("mixed") is False else "")

@@ -29,6 +29,7 @@ def test_stiff_axial_cantilever_matches_the_elastica_at_order_two_in_20_load_ste
             assert res.converged.all() and np.all(state.status.numpy() == 0)
             assert res.steps[0] == steps and len(res.iterations) == steps  # no load step was cut
             assert max(int(i[0]) for i in res.iterations) <= 10
+            assert res.assemblies[0] == sum(int(i[0]) for i in res.iterations)  # no rejected trial either
             tip = state.pose.numpy()[0, beam.last, :2, 3]
             if n in tips:
                 np.testing.assert_allclose(tip, tips[n], atol=1e-9)  # 2 or 20 load steps: one equilibrium

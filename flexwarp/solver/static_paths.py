@@ -26,6 +26,7 @@ class StaticResult:
       load_factor: the path's load factors, (K + 1, B) (the start first; NaN once an instance has stopped).
       positions: node positions along the path [m], (K + 1, B, nn, 3) (NaN once an instance has stopped).
       q: passive joint coordinates along the path [rad or m], (K + 1, B, max(njc, 1)).
+      assemblies: iteration matrices assembled for each instance, failed steps and rejected trials included, (B,).
     """
 
     method: str
@@ -35,6 +36,7 @@ class StaticResult:
     load_factor: np.ndarray = None
     positions: np.ndarray = None
     q: np.ndarray = None
+    assemblies: np.ndarray = None
 
     @property
     def steps(self) -> np.ndarray:
@@ -62,7 +64,7 @@ class _Path:
 
     def result(self, method, converged, status) -> StaticResult:
         return StaticResult(method, converged, status, self.iters, np.array(self.lam), np.array(self.pos),
-                            np.array(self.q))
+                            np.array(self.q), self.system.assemblies.copy())
 
 
 def _norm(sol: np.ndarray, nq: int) -> np.ndarray:
@@ -177,4 +179,5 @@ def merge_results(first: StaticResult, second: StaticResult, mask: np.ndarray) -
     iters = list(np.where(mask[None, :], ib, ia))
     method = f"{first.method}+{second.method}"
     return StaticResult(method, np.where(mask, second.converged, first.converged),
-                        np.where(mask, second.status, first.status), iters, **paths)
+                        np.where(mask, second.status, first.status), iters, **paths,
+                        assemblies=second.assemblies)

@@ -37,6 +37,7 @@ class StaticSystem:
         self.trial_pose = wp.zeros((b, model.n_node), dtype=wp.mat44d, device=dev)
         self.trial_q = z(b, max(model.n_jcoord, 1))
         self.trial_lam = z(b, max(model.nc, 1))
+        self.assemblies = np.zeros(b, int)  # Newton assemblies (iteration matrices) of each instance, all counted
 
     # ---- masks and scalars ----
     def set_active(self, mask: np.ndarray):
@@ -64,6 +65,7 @@ class StaticSystem:
         m, ws, s, dev = self.model, self.ws, self.state, self.model.device
         pose, q, lam = (self.trial_pose, self.trial_q, self.trial_lam) if trial else (s.pose, s.q, s.lam)
         self.set_active(mask)
+        self.assemblies += mask
         self._assemble(pose, q, lam)
         if self.mixed:
             wp.launch(statics.mixed_geometric_stiffness, dim=(m.n_elem, m.batch),
