@@ -3,9 +3,10 @@ globalised statics of Sec. 11: the mixed (MIP) geometric stiffness and iterated 
 per-instance step lengths, the load column of arc length and its bordered increment."""
 import warp as wp
 
-from flexwarp.kernels import lie
+from flexwarp.kernels import joints, lie
 from flexwarp.kernels.arrays import read6
-from flexwarp.kernels.lie import mat66d, vec6d
+from flexwarp.kernels.codes import DriveKind
+from flexwarp.kernels.lie import mat63d, mat66d, vec6d
 
 wp.set_module_options({"enable_backward": False})
 
@@ -247,3 +248,87 @@ def combine_increments(
     if active_in[b] == 0:
         return
     sol_out[b, k] = sol_r_in[b, k] + dlam_in[b] * sol_f_in[b, k]
+
+
+@wp.func
+def multiplier_forces(ha: wp.mat44d, ca: wp.mat44d, hb: wp.mat44d, cb: wp.mat44d, axes: mat63d, q: wp.vec3d,
+                      lam: vec6d):
+    """B_A^T lambda, B_B^T lambda, B_q^T lambda of one joint (4.3)."""
+    phi, ba, bb, bq = joints.joint_residual(ha, ca, hb, cb, axes, q)
+    return wp.transpose(ba) * lam, wp.transpose(bb) * lam, wp.transpose(bq) * lam
+
+
+@wp.kernel
+def joint_multiplier_stiffness(
+    # Model:
+    joint_parent: wp.array(dtype=int),
+    joint_child: wp.array(dtype=int),
+    joint_ncoord: wp.array(dtype=int),
+    joint_coord_adr: wp.array(dtype=int),
+    joint_drive: wp.array(dtype=int),
+    joint_frame_parent: wp.array2d(dtype=wp.mat44d),
+    joint_frame_child: wp.array2d(dtype=wp.mat44d),
+    joint_axes: wp.array2d(dtype=mat63d),
+    drive_params: wp.array2d(dtype=wp.vec4d),
+    n_node: int,
+    coord_held: wp.array(dtype=int),
+    # Data in:
+    active_in: wp.array(dtype=int),
+    pose_in: wp.array2d(dtype=wp.mat44d),
+    q_in: wp.array2d(dtype=wp.float64),
+    lam_in: wp.array2d(dtype=wp.float64),
+    time_in: wp.array(dtype=wp.float64),
+    drive_target_in: wp.array2d(dtype=wp.vec3d),
+    eps: wp.float64,
+    # Data in/out:
+    mat_io: wp.array3d(dtype=wp.float64),
+):
+    """Statics' exact tangent (11.7): adds d(B^T lambda)/dx, the configuration derivative of the multiplier forces
+    that the shared assembly leaves out, to the dense matrix (B, n, n), by central differences of
+    multiplier_forces over the joint's unknowns (node A, node B, its passive coordinates; held ones skipped).
+    dim = (n_joint, batch)."""
+    j, b = wp.tid()
+    if active_in[b] == 0:
+        return
+    pa = joint_parent[j]
+    pc = joint_child[j]
+    kind = joint_drive[j]
+    ncoord = joint_ncoord[j]
+    adr = joint_coord_adr[j]
+    ca = joint_frame_parent[b % joint_frame_parent.shape[0], j]
+    cb = joint_frame_child[b % joint_frame_child.shape[0], j]
+    axes = joint_axes[b % joint_axes.shape[0], j]
+    q, qd, qdd = joints.joint_coords(kind, ncoord, adr, j, b, drive_params, drive_target_in, q_in, time_in[b])
+    ha = joints.node_pose(pose_in, b, pa)
+    hb = joints.node_pose(pose_in, b, pc)
+    lam = read6(lam_in, b, 6 * (j))
+    nq_node = 6 * n_node
+    passive = kind == wp.static(DriveKind.PASSIVE.value)
+    for u in range(15):
+        col = -1
+        da = vec6d()
+        db = vec6d()
+        dq = wp.vec3d()
+        if u < 6 and pa >= 0:
+            col = 6 * pa + u
+            da[u] = eps
+        elif u >= 6 and u < 12 and pc >= 0:
+            col = 6 * pc + u - 6
+            db[u - 6] = eps
+        elif u >= 12 and passive and u - 12 < ncoord:
+            if coord_held[adr + u - 12] == 0:
+                col = nq_node + adr + u - 12
+                dq[u - 12] = eps
+        if col >= 0:
+            fap, fbp, fqp = multiplier_forces(ha * lie.se3_exp(da), ca, hb * lie.se3_exp(db), cb, axes, q + dq, lam)
+            fam, fbm, fqm = multiplier_forces(ha * lie.se3_exp(-da), ca, hb * lie.se3_exp(-db), cb, axes, q - dq, lam)
+            inv = lie.ONE / (lie.TWO * eps)
+            for r in range(6):
+                if pa >= 0:
+                    wp.atomic_add(mat_io, b, 6 * pa + r, col, (fap[r] - fam[r]) * inv)
+                if pc >= 0:
+                    wp.atomic_add(mat_io, b, 6 * pc + r, col, (fbp[r] - fbm[r]) * inv)
+            if passive:
+                for c in range(ncoord):
+                    if coord_held[adr + c] == 0:
+                        wp.atomic_add(mat_io, b, nq_node + adr + c, col, (fqp[c] - fqm[c]) * inv)

@@ -55,9 +55,10 @@ def test_arc_length_follows_the_von_mises_truss_through_snap_through(device):
     p_ref = 1.5 * truss_load(2.5 * H)  # beyond the limit load: reached on the far branch only
     b, apex = von_mises_truss(p_ref)
     model, state = b.finalize(device=device)
-    res = solve_static(model, state, load_steps=10, method="arc_length")
+    res = solve_static(model, state, load_steps=30, method="arc_length")  # ds: 1/30 of the initial tangent's
     assert res.converged.all() and np.all(state.status.numpy() == 0)
     lam = res.load_factor[:, 0]
+    assert len(lam) < 100
     w = H - res.positions[:, 0, apex, 1]
     # every point of the path is an equilibrium of the closed form
     np.testing.assert_allclose(lam * p_ref, truss_load(w), atol=1e-9 * p_ref)

@@ -74,7 +74,8 @@ def solve_arc_length(sysm: StaticSystem, load_steps: int, max_iter: int, tol: fl
                      psi: float = 0.0, target_iterations: int = 5, part: np.ndarray | None = None):
     """Follows the equilibrium path from load factor 0 to the state's load factor (the target), through limit
     points, by arc length: the first ds is that of the load increment target/load_steps along the initial
-    tangent; after each step ds *= clip(sqrt(target_iterations / iterations), 0.5, 2), a failed step is retried
+    tangent, and the largest (the path's resolution); after each step ds *= clip(sqrt(target_iterations /
+    iterations), 0.5, 2), a failed step is retried
     from the last converged point with ds/2 (down to 1e-4 of the first). The first point past the target is
     brought back to it by the line-search Newton at fixed load. At most max_steps (default 50 load_steps) steps.
     part: the instances to solve (default all); the others are left untouched (converged False in the result)."""
@@ -91,7 +92,7 @@ def solve_arc_length(sysm: StaticSystem, load_steps: int, max_iter: int, tol: fl
     path = _Path(sysm, lam)
     done = (target == 0) & ~dead
     sign0 = np.sign(target)
-    ds, ds_min, prev = None, None, None
+    ds, ds_min, ds_max, prev = None, None, None, None
     for _ in range(max_steps):
         run = ~done & ~dead
         if not run.any():
@@ -101,7 +102,7 @@ def solve_arc_length(sysm: StaticSystem, load_steps: int, max_iter: int, tol: fl
             sysm.set_load(lam)
             _, dxf, _ = _load_tangent(sysm, run)
             ds = np.sqrt(np.sum(dxf[:, : sysm.model.nq] ** 2, axis=1)) * np.abs(target) / load_steps
-            ds_min = 1e-4 * ds
+            ds_min, ds_max = 1e-4 * ds, ds.copy()
         xp, dl_p, sing = _predict(sysm, run, lam, ds, prev, psi, sign0)
         lam = np.where(run, lam + dl_p, lam)
         conv, failed, lam, acc, acc_l, iters = _correct(sysm, run & ~sing, lam, xp, dl_p, psi, max_iter, tol)
@@ -110,7 +111,7 @@ def solve_arc_length(sysm: StaticSystem, load_steps: int, max_iter: int, tol: fl
         lam = np.where(failed, lam_n, lam)
         path.add(conv, lam, iters)
         grow = np.clip(np.sqrt(target_iterations / np.maximum(iters, 1)), 0.5, 2.0)
-        ds = np.where(failed, 0.5 * ds, np.where(conv, ds * grow, ds))
+        ds = np.where(failed, 0.5 * ds, np.where(conv, np.minimum(ds * grow, ds_max), ds))
         if prev is None:
             prev = [np.zeros_like(acc), np.zeros(b), np.zeros(b, bool)]
         prev = [np.where(conv[:, None], acc, prev[0]), np.where(conv, acc_l, prev[1]), prev[2] | conv]

@@ -18,7 +18,9 @@ class StaticSystem:
     """Newton system of a static solve at the configuration in `state` (or a trial configuration).
 
     mixed: the MIP Newton tangent (11.4): the geometric stiffness of each element uses its iterated sectional
-    force instead of the one of the current strain (the residual is the usual one)."""
+    force instead of the one of the current strain (the residual is the usual one). The matrix also carries the
+    multiplier forces' configuration derivative d(B^T lambda)/dx (11.7) that the shared assembly leaves out, so
+    that Newton converges quadratically on loaded joints."""
 
     def __init__(self, model: Model, state: State, held: np.ndarray, mixed: bool = True):
         self.model, self.state = model, state
@@ -29,6 +31,9 @@ class StaticSystem:
         self.held = wp.array(held if held.size else np.zeros(1, np.int32), dtype=int, device=dev)
         self.n_held = int(held.size)
         self.mixed = bool(mixed) and model.n_elem > 0
+        held_mask = np.zeros(max(model.n_jcoord, 1), np.int32)
+        held_mask[held] = 1
+        self.coord_held = wp.array(held_mask, dtype=int, device=dev)
         self.stress = block_array((max(model.n_elem, 1), b), vec6d, dev)
         self.step = wp.zeros(b, dtype=wp.float64, device=dev)
         z = lambda *s: wp.zeros(s, dtype=wp.float64, device=dev)  # noqa: E731
@@ -75,6 +80,12 @@ class StaticSystem:
                       inputs=[ws.node_nslot, ws.node_slot, ws.active, ws.ediag], outputs=[ws.diag], device=dev)
         wp.copy(self.resid, ws.resid)
         dense_matrix(m, ws)
+        if m.n_joint:
+            wp.launch(statics.joint_multiplier_stiffness, dim=(m.n_joint, m.batch),
+                      inputs=[m.joint_parent, m.joint_child, m.joint_ncoord, m.joint_coord_adr, m.joint_drive,
+                              m.joint_frame_parent, m.joint_frame_child, m.joint_axes, m.drive_params, m.n_node,
+                              self.coord_held, ws.active, pose, q, lam, s.time, s.drive_target, wp.float64(1e-6)],
+                      outputs=[ws.mat], device=dev)
         wp.copy(self.saved, ws.mat)
 
     def make_trial(self, mask: np.ndarray, alpha: np.ndarray, sol):
