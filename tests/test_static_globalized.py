@@ -142,3 +142,23 @@ def test_load_control_past_the_limit_point_continues_by_arc_length(device):
     res = solve_static(model, state, load_steps=10, method="line_search", continuation=False)
     assert not res.converged[0] and state.status.numpy()[0] == Status.NOT_CONVERGED
     assert state.load_factor.numpy()[0] < cases.truss_limit()[1] / p_ref  # stopped below the limit load
+
+
+@pytest.mark.parametrize("load_factor", [1.0, 0.0])
+def test_gravity_alone_gives_the_legacy_equilibrium_with_every_method(load_factor, device):
+    """No node loads: the load factor scales nothing, every method solves the gravity sag once."""
+    from flexwarp.builder import SceneBuilder
+    from flexwarp.sections import Material, Section
+
+    b = SceneBuilder(gravity=(0, 0, -9.81))
+    beam = b.add_beam((0, 0, 0), (1, 0, 0), 4, Section.rectangle(0.02, 0.02), Material(E=1e9, nu=0.3, rho=1e3))
+    b.add_joint("rigid", None, beam.first)
+    tips = []
+    for method in ("newton", "line_search", "arc_length"):
+        model, state = b.finalize(device=device)
+        state.load_factor.assign(np.array([load_factor]))
+        res = solve_static(model, state, load_steps=2, method=method)
+        assert method == "newton" or res.converged.all()
+        tips.append(state.pose.numpy()[0, beam.last, :3, 3])
+    np.testing.assert_allclose(tips[1:], [tips[0]] * 2, atol=1e-12)
+    assert tips[0][2] < -0.03

@@ -103,6 +103,14 @@ def solve_arc_length(sysm: StaticSystem, load_steps: int, max_iter: int, tol: fl
             _, dxf, _ = _load_tangent(sysm, run)
             ds = np.sqrt(np.sum(dxf[:, : sysm.model.nq] ** 2, axis=1)) * np.abs(target) / load_steps
             ds_min, ds_max = 1e-4 * ds, ds.copy()
+            unloaded = run & (ds == 0)  # no node loads: the equilibrium at 0 holds at every load factor
+            if unloaded.any():
+                lam = np.where(unloaded, target, lam)
+                path.add(unloaded, lam, np.zeros(b, int))
+                done |= unloaded
+                run &= ~unloaded
+                if not run.any():
+                    break
         xp, dl_p, sing = _predict(sysm, run, lam, ds, prev, psi, sign0)
         lam = np.where(run, lam + dl_p, lam)
         conv, failed, lam, acc, acc_l, iters = _correct(sysm, run & ~sing, lam, xp, dl_p, psi, max_iter, tol)

@@ -138,7 +138,7 @@ def solve_line_search(sysm: StaticSystem, load_steps: int, max_iter: int, tol: f
     lam = np.zeros(b)
     inc = nominal.copy()
     status = np.zeros(b, int)
-    done = target == 0
+    done = np.zeros(b, bool)
     dead = np.zeros(b, bool)
     path = _Path(sysm, lam)
     while not (done | dead).all():
@@ -153,7 +153,7 @@ def solve_line_search(sysm: StaticSystem, load_steps: int, max_iter: int, tol: f
         lam = np.where(conv, trial, lam)
         path.add(conv, lam, iters)
         inc = np.where(failed, 0.5 * inc, np.where(conv, np.minimum(2.0 * inc, nominal), inc))
-        newly_dead = failed & (np.abs(inc) < min_fraction * np.abs(nominal))
+        newly_dead = failed & ((np.abs(inc) < min_fraction * np.abs(nominal)) | (nominal == 0))
         dead |= newly_dead
         status = _fail_status(newly_dead, status)
         done |= conv & (lam == target)
