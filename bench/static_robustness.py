@@ -7,6 +7,8 @@ compared with its independent reference:
   truss       von Mises truss (h/a = 0.1), load 1.5 x the far-branch load at w = 2.5 h, beyond the limit load:
               every path point against the closed form P(w), the apex deflection at the target against the
               far-branch root
+  toggle      Williams' toggle frame, 10 elements per member, apex load 60 lb (beyond the limit load of about
+              34 lb): the path (or the end point) against P(w) of the planar Reissner beam equations (solve_bvp)
   bend45      45-degree bend (Bathe & Bolourchi), 8 elements, P = 600: tip against the published table
 
 Prints a markdown table headed by the device, commit and batch (each instance a copy of the case; the wall time
@@ -95,6 +97,28 @@ def truss_rows(batch, device):
     return rows
 
 
+def toggle_rows(batch, device):
+    from scipy.interpolate import CubicSpline
+
+    h, p_ref = cases.TOGGLE_RISE, 60.0
+    grid = np.linspace(0, 2 * h, 61)
+    ref = CubicSpline(grid, cases.toggle_load(grid))
+    b, apex = cases.toggle_frame(10, p_ref)
+    rows = []
+    for method, steps, opts in METHODS:
+        if steps == 200:
+            continue
+        ok, acc, its, wall, state, res = solve(b, batch, device, method, steps, opts)
+        w_end = h - state.pose.numpy()[:, apex, 1, 3]
+        text = f"P_bvp(w_end) - P {np.abs(ref(w_end) - p_ref).max():.2f} lb" if ok == batch else "-"
+        if res is not None and method == "arc_length" and ok == batch:
+            w = h - res.positions[:, :, apex, 1]
+            sel = w <= 2 * h
+            text += f"; path {np.abs(res.load_factor * p_ref - ref(np.where(sel, w, 0)))[sel].max():.2f} lb"
+        rows.append(("toggle, 10 el/member", method, opts, steps, ok, acc, its, text, wall))
+    return rows
+
+
 def bend_rows(batch, device):
     b, tip = bend45_case()
     ref = np.array(BEND45[8][600])
@@ -130,7 +154,8 @@ def main(argv=None) -> int:
         check_writable(a.out)
     ref = cases.elastica_tip(10.0)
     solve(cases.stiff_cantilever(2)[0], a.batch, a.device, "arc_length", 1, {})  # compile the kernels
-    rows = cantilever_rows(a.batch, a.device, ref) + truss_rows(a.batch, a.device) + bend_rows(a.batch, a.device)
+    rows = cantilever_rows(a.batch, a.device, ref) + truss_rows(a.batch, a.device) + toggle_rows(a.batch, a.device)
+    rows += bend_rows(a.batch, a.device)
     text = table(rows, a.batch, a.device)
     print(text)
     if a.out:

@@ -81,3 +81,58 @@ def von_mises_truss(p: float):
     b.add_joint("revolute", left.last, right.last, position=(0, h, 0))
     b.add_load(left.last, force=(0, -p, 0))
     return b, left.last
+
+
+# Williams' toggle frame (Williams 1964; the geometry and stiffness used across the arc-length literature, in
+# inches and pounds): two clamped members of span a and rise h, rigidly joined at the apex, apex load P
+TOGGLE_HALF_SPAN, TOGGLE_RISE, TOGGLE_EA, TOGGLE_EI = 12.943, 0.386, 1.885e6, 9.27e3
+TOGGLE_GA = TOGGLE_EA / 2.6
+
+
+def toggle_load(ws, tol: float = 1e-9) -> np.ndarray:
+    """Apex load P(w) of the toggle frame at apex deflections ws (increasing from 0), from the planar Reissner
+    beam equations of one member (extensible, shearable; by symmetry the apex neither turns nor moves sideways),
+    x' = (1 + eps) cos(th) - gam sin(th), y' = (1 + eps) sin(th) + gam cos(th), th' = M / EI,
+    M' = -(x' n_y - y' n_x), eps = n . t / EA, gam = n . n_perp / GA, with the constant internal force n as unknown
+    parameters: clamped at (0, 0), apex at (a, h - w) with its initial slope; P = -2 n_y (SciPy solve_bvp,
+    continued in w)."""
+    from scipy.integrate import solve_bvp
+
+    a, h = TOGGLE_HALF_SPAN, TOGGLE_RISE
+    length, th0 = math.hypot(a, h), math.atan2(h, a)
+
+    def rhs(s, u, p):
+        c, sn = np.cos(u[2]), np.sin(u[2])
+        eps = (p[0] * c + p[1] * sn) / TOGGLE_EA
+        gam = (-p[0] * sn + p[1] * c) / TOGGLE_GA
+        xp, yp = (1 + eps) * c - gam * sn, (1 + eps) * sn + gam * c
+        return np.vstack([xp, yp, u[3] / TOGGLE_EI, -(xp * p[1] - yp * p[0])])
+
+    s = np.linspace(0, length, 101)
+    sol = None
+    out = []
+    for w in ws:
+        def bc(u0, u1, p, w=w):
+            return np.array([u0[0], u0[1], u0[2] - th0, u1[0] - a, u1[1] - (h - w), u1[2] - th0])
+        guess = np.vstack([s * math.cos(th0), s * math.sin(th0), np.full_like(s, th0), np.zeros_like(s)])
+        sol = solve_bvp(rhs, bc, s, guess if sol is None else sol.sol(s), np.zeros(2) if sol is None else sol.p,
+                        tol=tol, bc_tol=1e-12, max_nodes=100000)
+        if not sol.success:
+            raise RuntimeError(f"toggle BVP did not converge at w = {w}: {sol.message}")
+        out.append(-2 * sol.p[1])
+    return np.array(out)
+
+
+def toggle_frame(elements: int, p: float):
+    """The toggle frame of SE(3) beams: `elements` per member, clamped (rigid joints to the ground), welded at the
+    apex (a rigid joint), apex dead load p along -y. Returns (builder, apex node)."""
+    a, h = TOGGLE_HALF_SPAN, TOGGLE_RISE
+    b = SceneBuilder(gravity=(0, 0, 0))
+    sec = Section.user(np.diag([TOGGLE_EA, TOGGLE_GA, TOGGLE_GA, 1e4, TOGGLE_EI, TOGGLE_EI]), np.eye(6))
+    left = b.add_beam((-a, 0, 0), (0, h, 0), elements, sec, None)
+    right = b.add_beam((a, 0, 0), (0, h, 0), elements, sec, None)
+    b.add_joint("rigid", None, left.first, position=(-a, 0, 0))
+    b.add_joint("rigid", None, right.first, position=(a, 0, 0))
+    b.add_joint("rigid", left.last, right.last, position=(0, h, 0))
+    b.add_load(left.last, force=(0, -p, 0))
+    return b, left.last
