@@ -16,7 +16,7 @@ def static_matrix(model, state, pose, q, lam, hold=None):
     state.lam.assign(np.atleast_2d(lam))
     sysm = StaticSystem(model, state, held_coordinates(model, hold), mixed=False)
     sysm.assemble_and_keep(np.ones(1, bool))
-    return sysm.saved.numpy()[0]
+    return sysm.matrix()[0]
 
 
 @pytest.mark.parametrize("kind, driven", [("rigid", False), ("revolute", False), ("prismatic", False),

@@ -1,7 +1,8 @@
 """The static Newton system of the globalised solvers (formulation Sec. 11.3-11.6): assembly with the mixed (MIP)
-tangent and held rows, a kept copy of the iteration matrix for the extra solves of one iterate (simplified
-corrections of the line search, the load column of arc length), trial points of per-instance step lengths and
-the iterated sectional forces. Every launch covers the whole batch under a per-instance active mask."""
+tangent, the exact joint term and held rows, the dense matrix scattered again from the kept blocks for each solve
+of one iterate (the load column of arc length), trial points of per-instance step lengths and the iterated
+sectional forces. Every launch covers the whole batch under a per-instance active mask; one dense (B, n, n) matrix
+as in the legacy solver."""
 from __future__ import annotations
 
 import numpy as np
@@ -27,7 +28,7 @@ class StaticSystem:
         b, n, dev = model.batch, model.n, model.device
         self.ws = ws = Workspace(model)
         ws.mat = wp.zeros((b, n, n), dtype=wp.float64, device=dev)
-        self.saved = wp.zeros((b, n, n), dtype=wp.float64, device=dev)
+        self._at = None  # the configuration of the last assembly (pose, q, lam)
         self.held = wp.array(held if held.size else np.zeros(1, np.int32), dtype=int, device=dev)
         self.n_held = int(held.size)
         self.mixed = bool(mixed) and model.n_elem > 0
@@ -66,7 +67,7 @@ class StaticSystem:
 
     def assemble_and_keep(self, mask: np.ndarray, trial: bool = False):
         """Residual (into self.resid) and iteration matrix at the state's configuration (or the trial point's);
-        keeps the matrix for the solves of this mask."""
+        its matrix serves the solves of this mask that follow."""
         m, ws, s, dev = self.model, self.ws, self.state, self.model.device
         pose, q, lam = (self.trial_pose, self.trial_q, self.trial_lam) if trial else (s.pose, s.q, s.lam)
         self.set_active(mask)
@@ -79,14 +80,25 @@ class StaticSystem:
             wp.launch(statics.gather_slots, dim=(m.n_node, m.batch),
                       inputs=[ws.node_nslot, ws.node_slot, ws.active, ws.ediag], outputs=[ws.diag], device=dev)
         wp.copy(self.resid, ws.resid)
+        self._at = (pose, q, lam)
+
+    def _matrix(self):
+        """The dense matrix of the last assembly into ws.mat (scattered again from the blocks, which the dense
+        solve leaves intact) plus d(B^T lambda)/dx (11.7)."""
+        m, ws, s, dev = self.model, self.ws, self.state, self.model.device
         dense_matrix(m, ws)
         if m.n_joint:
+            pose, q, lam = self._at
             wp.launch(statics.joint_multiplier_stiffness, dim=(m.n_joint, m.batch),
                       inputs=[m.joint_parent, m.joint_child, m.joint_ncoord, m.joint_coord_adr, m.joint_drive,
                               m.joint_frame_parent, m.joint_frame_child, m.joint_axes, m.drive_params, m.n_node,
                               self.coord_held, ws.active, pose, q, lam, s.time, s.drive_target, wp.float64(1e-6)],
                       outputs=[ws.mat], device=dev)
-        wp.copy(self.saved, ws.mat)
+
+    def matrix(self) -> np.ndarray:
+        """The iteration matrix of the last assembly, (B, n, n) (rows of the active instances)."""
+        self._matrix()
+        return self.ws.mat.numpy().copy()
 
     def make_trial(self, mask: np.ndarray, alpha: np.ndarray, sol):
         """The trial point H exp(alpha dx), q + alpha dq, lambda + alpha dlambda of the instances in mask."""
@@ -98,9 +110,10 @@ class StaticSystem:
                   outputs=[self.trial_pose, self.trial_q, self.trial_lam], device=m.device)
 
     def solve(self, resid, out) -> np.ndarray:
-        """out = -S^-1 resid with the kept matrix, for the active instances; returns the singular mask."""
+        """out = -S^-1 resid with the matrix of the last assembly, for the active instances; returns the singular
+        mask."""
         m, ws = self.model, self.ws
-        wp.copy(ws.mat, self.saved)
+        self._matrix()
         ws.status.zero_()
         wp.launch(linear_solvers.dense_solve, dim=m.batch, inputs=[ws.active, resid, ws.mat.transpose((1, 2, 0))],
                   outputs=[out, ws.status], device=m.device)
