@@ -1,4 +1,4 @@
-"""Robustness of the static solvers (issue 17; formulation Sec. 11): each case is solved by the legacy Newton
+"""Robustness of the static solvers (issue 17; formulation Sec. 14): each case is solved by the legacy Newton
 (load steps + rotation limiter), the line search without and with the mixed (MIP) tangent, and arc length, and
 compared with its independent reference:
 

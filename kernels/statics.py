@@ -1,5 +1,5 @@
 """Static Newton update with a step limiter (formulation Sec. 2.3 caveat) and the rows of held coordinates; the
-globalised statics of Sec. 11: the mixed (MIP) geometric stiffness and iterated sectional forces, trial points of
+globalised statics of Sec. 14: the mixed (MIP) geometric stiffness and iterated sectional forces, trial points of
 per-instance step lengths, the load column of arc length and its bordered increment."""
 import warp as wp
 
@@ -77,7 +77,7 @@ def hold_coordinates(
         border_io[z, z, b] = wp.float64(1.0)
 
 
-# ---- globalised statics (formulation Sec. 11.3-11.5) ----
+# ---- globalised statics (formulation Sec. 14.3-14.5) ----
 @wp.func
 def element_state(ha: wp.mat44d, hb: wp.mat44d, d0: vec6d, kcs: mat66d, length: wp.float64):
     """d = log(H_A^-1 H_B), the sectional force f = K (d - d0) / L and the blocks P = [pa, pb] (2.3)."""
@@ -107,7 +107,7 @@ def mixed_geometric_stiffness(
     ediag_out: wp.array2d(dtype=mat66d),
     offd_io: wp.array2d(dtype=mat66d),
 ):
-    """Mixed (MIP) Newton tangent (11.4): the geometric stiffness of (2.5) with the element's iterated sectional
+    """Mixed (MIP) Newton tangent (14.4): the geometric stiffness of (2.5) with the element's iterated sectional
     force s instead of f(d), added as [D(-d, s - f); D(d, s - f)] P. Writes the node-slot parts into ediag (free
     once kernels.nodes has gathered it; gather_slots adds them to the node blocks) and adds the coupling blocks
     to offd. dim = (n_elem, batch)."""
@@ -164,7 +164,7 @@ def element_stress(
     # Data out:
     stress_out: wp.array2d(dtype=vec6d),
 ):
-    """The mixed Newton's sectional force at the next iterate, linearised (11.4): s = f(d) + alpha K P dx / L
+    """The mixed Newton's sectional force at the next iterate, linearised (14.4): s = f(d) + alpha K P dx / L
     (alpha = 0: the element's own f(d)). dim = (n_elem, batch)."""
     e, b = wp.tid()
     if active_in[b] == 0:
@@ -195,7 +195,7 @@ def static_trial(
     q_out: wp.array2d(dtype=wp.float64),
     lam_out: wp.array2d(dtype=wp.float64),
 ):
-    """Trial point of a per-instance step length alpha (11.3): H exp(alpha dx), q + alpha dq, lambda + alpha dlambda
+    """Trial point of a per-instance step length alpha (14.3): H exp(alpha dx), q + alpha dq, lambda + alpha dlambda
     (instances not active are left as they are). dim = batch."""
     b = wp.tid()
     if active_in[b] == 0:
@@ -219,7 +219,7 @@ def load_rows(
     # Data out:
     rows_out: wp.array2d(dtype=wp.float64),
 ):
-    """dr/d(load factor) of the node rows (11.5): minus the dead loads in the node frames, -[R^T f; R^T m] (3.5).
+    """dr/d(load factor) of the node rows (14.5): minus the dead loads in the node frames, -[R^T f; R^T m] (3.5).
     dim = (n_node, batch)."""
     i, b = wp.tid()
     if active_in[b] == 0:
@@ -243,7 +243,7 @@ def combine_increments(
     # Data out:
     sol_out: wp.array2d(dtype=wp.float64),
 ):
-    """Bordered arc-length increment dx = dx_r + dlambda dx_f (11.6). dim = (batch, n)."""
+    """Bordered arc-length increment dx = dx_r + dlambda dx_f (14.6). dim = (batch, n)."""
     b, k = wp.tid()
     if active_in[b] == 0:
         return
@@ -283,7 +283,7 @@ def joint_multiplier_stiffness(
     # Data in/out:
     mat_io: wp.array3d(dtype=wp.float64),
 ):
-    """Statics' exact tangent (11.7): adds d(B^T lambda)/dx, the configuration derivative of the multiplier forces
+    """Statics' exact tangent (14.7): adds d(B^T lambda)/dx, the configuration derivative of the multiplier forces
     that the shared assembly leaves out, to the dense matrix (B, n, n), by central differences of
     multiplier_forces over the joint's unknowns (node A, node B, its passive coordinates; held ones skipped).
     dim = (n_joint, batch)."""

@@ -1,4 +1,4 @@
-"""Globalised statics (issue 17; formulation Sec. 11): the mixed Newton with a line search on the stiff-axial
+"""Globalised statics (issue 17; formulation Sec. 14): the mixed Newton with a line search on the stiff-axial
 cantilever against the elastica (Bisshopp & Drucker 1945, computed here with SciPy's solve_bvp) at order 2 in the
 element size, arc length through the snap-through of a von Mises truss against its closed form, the 45-degree
 bend against the published table, held coordinates against the legacy solver, and per-instance independence."""

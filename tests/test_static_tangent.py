@@ -1,4 +1,4 @@
-"""The globalised statics' iteration matrix is the exact tangent of the static residual (formulation Sec. 11.7):
+"""The globalised statics' iteration matrix is the exact tangent of the static residual (formulation Sec. 14.7):
 with multipliers lambda != 0 it adds d(B^T lambda)/dx, which the shared assembly leaves out; checked against
 central differences of the assembled residual for every joint type, passive and driven, with held coordinates."""
 import numpy as np

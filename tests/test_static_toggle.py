@@ -1,4 +1,4 @@
-"""Arc length through the snap-through of Williams' toggle frame (formulation Sec. 11.5, 11.6): every point of the
+"""Arc length through the snap-through of Williams' toggle frame (formulation Sec. 14.5, 14.6): every point of the
 load-deflection path against P(w) of the planar Reissner beam equations solved independently (SciPy solve_bvp,
 flexwarp/verify/static_robustness.py::toggle_load), converging at order 2 in the element size."""
 import numpy as np

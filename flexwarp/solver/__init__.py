@@ -8,8 +8,8 @@ integrator and the static solver (formulation Sec. 4.3, 5).
   generalized_alpha  GeneralizedAlpha
   static             solve_static (with held coordinates)
   static_system      StaticSystem: the globalised statics' Newton system (mixed tangent, kept matrix, trials)
-  static_paths       StaticResult, the line-search Newton and its load stepping (Sec. 11.3, 11.4)
-  static_arc         arc-length continuation (Sec. 11.5, 11.6)
+  static_paths       StaticResult, the line-search Newton and its load stepping (Sec. 14.3, 14.4)
+  static_arc         arc-length continuation (Sec. 14.5, 14.6)
 """
 from flexwarp.solver.elimination import elimination_plan
 from flexwarp.solver.generalized_alpha import GeneralizedAlpha

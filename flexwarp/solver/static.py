@@ -1,6 +1,6 @@
 """Static equilibrium by Newton with load stepping and an increment limiter (formulation Sec. 2.3 caveat),
 optionally with passive joint coordinates held at their current values; or by the globalised mixed Newton with a
-line search, or by arc length (Sec. 11.3-11.6, flexwarp.solver.static_paths)."""
+line search, or by arc length (Sec. 14.3-14.6, flexwarp.solver.static_paths)."""
 from __future__ import annotations
 
 import numpy as np
@@ -75,7 +75,7 @@ def solve_static(model: Model, state: State, load_steps: int = 1, max_iter: int 
     coordinates of those joints keep their current values (their Newton increments are zero), as if they were
     driven there. Returns the iterations used per load step; raises if not converged.
 
-    method: "newton" (the above), "line_search" or "arc_length" (Sec. 11; flexwarp.solver.static_paths): the
+    method: "newton" (the above), "line_search" or "arc_length" (Sec. 14; flexwarp.solver.static_paths): the
     mixed Newton with a per-instance line search and adaptive load steps, or the arc-length path from load
     factor 0 to the state's load factor through limit points. These return a StaticResult (converged, status,
     the load-deflection path) and do not raise: an instance that fails keeps its last converged state and gets a
@@ -103,7 +103,7 @@ def solve_static(model: Model, state: State, load_steps: int = 1, max_iter: int 
     return iters
 
 
-# ---- globalised statics (issue 17; formulation Sec. 11) ----
+# ---- globalised statics (issue 17; formulation Sec. 14) ----
 METHODS = ("newton", "line_search", "arc_length")
 
 

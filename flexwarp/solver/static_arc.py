@@ -1,4 +1,4 @@
-"""Arc-length continuation of static equilibria with the load factor as unknown (formulation Sec. 11.5-11.6):
+"""Arc-length continuation of static equilibria with the load factor as unknown (formulation Sec. 14.5-14.6):
 a tangent predictor of arc length ds whose direction follows the previous step (so the path turns at limit
 points), Riks corrector iterations on the plane normal to the predictor, each a bordered solve of the mixed
 Newton matrix for two right-hand sides (S dx_r = -r, S dx_f = -dr/dlambda), and per-instance adaptive ds."""
@@ -20,7 +20,7 @@ def _load_tangent(sysm: StaticSystem, mask: np.ndarray):
 
 
 def _predict(sysm, run, lam, ds, prev, psi, sign0):
-    """Tangent predictor (11.5): dlambda_p = +-ds / sqrt(|dx_f|^2 + psi^2), the sign that of the previous step's
+    """Tangent predictor (14.5): dlambda_p = +-ds / sqrt(|dx_f|^2 + psi^2), the sign that of the previous step's
     direction (dx_f . Dx_prev + psi^2 Dlambda_prev), sign0 before any. Moves the state; returns (x_p, dlambda_p,
     singular)."""
     nq, b = sysm.model.nq, sysm.model.batch
@@ -40,7 +40,7 @@ def _predict(sysm, run, lam, ds, prev, psi, sign0):
 
 
 def _correct(sysm, run, lam, xp, dl_p, psi, max_iter, tol):
-    """Riks corrector (11.6): dx = dx_r + dlambda dx_f with x_p . dx + psi^2 dlambda_p dlambda = 0. Returns
+    """Riks corrector (14.6): dx = dx_r + dlambda dx_f with x_p . dx + psi^2 dlambda_p dlambda = 0. Returns
     (converged, failed, lam, accumulated Dx, Dlambda, iterations)."""
     nq, b = sysm.model.nq, sysm.model.batch
     conv = np.zeros(b, bool)

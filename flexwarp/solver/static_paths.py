@@ -1,4 +1,4 @@
-"""Globalised statics (formulation Sec. 11.3-11.6): the mixed (MIP) Newton with a per-instance line search on
+"""Globalised statics (formulation Sec. 14.3-14.6): the mixed (MIP) Newton with a per-instance line search on
 the natural level function ||S_k^-1 r|| in the Lie-group increment H exp(alpha dx), adaptive load stepping, and
 an arc-length continuation with the load factor as unknown that follows limit points. Each instance has its own
 step length, load increment and arc length; an instance that fails keeps its last converged state and never
@@ -85,7 +85,7 @@ def _newton_step(sysm: StaticSystem, mask: np.ndarray, trial: bool = False):
 def newton_line_search(sysm: StaticSystem, run: np.ndarray, max_iter: int, tol: float, max_halvings: int = 10):
     """Mixed Newton at the current load factors for the instances in `run`. A step dx_k is damped, alpha halved
     from 1, until the Newton increment at the trial point H exp(alpha dx_k) (with the sectional forces
-    extrapolated by alpha, 11.4) passes ||dx_(k+1)|| <= (1 - alpha/4) ||dx_k|| (11.3); an accepted trial's
+    extrapolated by alpha, 14.4) passes ||dx_(k+1)|| <= (1 - alpha/4) ||dx_k|| (14.3); an accepted trial's
     increment is the next step. Returns (converged, failed, iterations = assemblies), each (B,)."""
     b = sysm.model.batch
     conv = np.zeros(b, bool)

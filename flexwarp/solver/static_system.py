@@ -1,4 +1,4 @@
-"""The static Newton system of the globalised solvers (formulation Sec. 11.3-11.6): assembly with the mixed (MIP)
+"""The static Newton system of the globalised solvers (formulation Sec. 14.3-14.6): assembly with the mixed (MIP)
 tangent, the exact joint term and held rows, the dense matrix scattered again from the kept blocks for each solve
 of one iterate (the load column of arc length), trial points of per-instance step lengths and the iterated
 sectional forces. Every launch covers the whole batch under a per-instance active mask; one dense (B, n, n) matrix
@@ -18,9 +18,9 @@ from flexwarp.solver.workspace import Workspace, block_array
 class StaticSystem:
     """Newton system of a static solve at the configuration in `state` (or a trial configuration).
 
-    mixed: the MIP Newton tangent (11.4): the geometric stiffness of each element uses its iterated sectional
+    mixed: the MIP Newton tangent (14.4): the geometric stiffness of each element uses its iterated sectional
     force instead of the one of the current strain (the residual is the usual one). The matrix also carries the
-    multiplier forces' configuration derivative d(B^T lambda)/dx (11.7) that the shared assembly leaves out, so
+    multiplier forces' configuration derivative d(B^T lambda)/dx (14.7) that the shared assembly leaves out, so
     that Newton converges quadratically on loaded joints."""
 
     def __init__(self, model: Model, state: State, held: np.ndarray, mixed: bool = True):
@@ -84,7 +84,7 @@ class StaticSystem:
 
     def _matrix(self):
         """The dense matrix of the last assembly into ws.mat (scattered again from the blocks, which the dense
-        solve leaves intact) plus d(B^T lambda)/dx (11.7)."""
+        solve leaves intact) plus d(B^T lambda)/dx (14.7)."""
         m, ws, s, dev = self.model, self.ws, self.state, self.model.device
         dense_matrix(m, ws)
         if m.n_joint:
@@ -148,7 +148,7 @@ class StaticSystem:
                   outputs=[s.pose, s.q, s.lam], device=m.device)
 
     def combine(self, mask: np.ndarray, dlam: np.ndarray, out):
-        """out = sol_r + dlam sol_f (11.6) for the instances in mask."""
+        """out = sol_r + dlam sol_f (14.6) for the instances in mask."""
         m = self.model
         self.set_active(mask)
         self.set_step(dlam)

@@ -19,7 +19,7 @@ bench/stability.py) import the same functions from here, so that a document show
     oscillation           rho_inf = 1 with constraints (Sec. 5.3)
     largest_step          largest stable and converging step
   stability_report      runs them and renders their tables; stability_chart draws the figure
-  static_robustness     stiff-axial cantilever vs the elastica, von Mises truss vs its closed form (Sec. 11)
+  static_robustness     stiff-axial cantilever vs the elastica, von Mises truss vs its closed form (Sec. 14)
 
 Each case takes `device` (a Warp device name) where it builds a model, and returns plain numbers and NumPy arrays.
 Several need scipy (the test and bench extras).

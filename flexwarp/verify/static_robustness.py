@@ -1,4 +1,4 @@
-"""Robustness cases of the static solvers (issue 17; formulation Sec. 11): a stiff-axial cantilever under a tip
+"""Robustness cases of the static solvers (issue 17; formulation Sec. 14): a stiff-axial cantilever under a tip
 dead force against the elastica (Bisshopp & Drucker 1945, computed with SciPy's solve_bvp), and the snap-through
 of a pin-jointed von Mises truss against its closed form. tests/test_static_globalized.py and
 bench/static_robustness.py use the same scenes and references."""
