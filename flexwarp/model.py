@@ -58,6 +58,8 @@ class Model:
       moment_elem: those elements, (max(nme, 1),) int; moment_start: their first map, (nme + 1,) int.
       moment_input, moment_comp: input column (of State.moment_input) and moment component (0..2) of each map,
         (max(nmap, 1),) int.
+      joint_stiffness: spring stiffness k on each passive coordinate [N m/rad or N/m], (*, nj) vec3 (issue 17).
+      joint_rest: spring rest value q0 of each passive coordinate [rad or m], (*, nj) vec3 (issue 17).
     """
 
     batch: int
@@ -86,6 +88,10 @@ class Model:
     joint_axes: wp.array
     joint_damping: wp.array
     drive_params: wp.array
+    # ---- joint spring-dampers (issue 17) ----
+    joint_stiffness: wp.array
+    joint_rest: wp.array
+    # ----
     names: dict = field(default_factory=dict)
     # ---- actuation (issue 13): filled by flexwarp.actuation.attach_model ----
     n_tendon: int = 0
@@ -208,4 +214,6 @@ WARP_DTYPES = {
     "joint_axes": mat63d,
     "joint_damping": wp.vec3d,
     "drive_params": wp.vec4d,
+    "joint_stiffness": wp.vec3d,  # issue 17: joint springs
+    "joint_rest": wp.vec3d,
 }

@@ -18,6 +18,7 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 
 import flexwarp
 from flexwarp.errors import InputError
@@ -74,6 +75,14 @@ def parse(argv):
 
 
 def main(argv=None) -> int:
+    previous = warnings.formatwarning  # one-line warnings for this command only (issue 17)
+    try:
+        return _main(argv)
+    finally:
+        warnings.formatwarning = previous
+
+
+def _main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         mod, args = parse(argv)
@@ -82,6 +91,7 @@ def main(argv=None) -> int:
         return EXIT_INPUT
     except SystemExit as e:  # --help, --version
         return e.code if isinstance(e.code, int) else EXIT_OK
+    warnings.formatwarning = lambda msg, cat, *a, **k: f"flexwarp {mod.NAME}: warning: {msg}\n"  # one line (issue 17)
     try:
         from flexwarp.runtime import init_warp
 
