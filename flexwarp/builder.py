@@ -478,6 +478,12 @@ def finalize_batch(builders, device: str = "cpu", batch: int | None = None):
     nb = batch if batch is not None else len(builders)
     if len(builders) not in (1, nb):
         raise InputError(f"got {len(builders)} builders for batch {nb}")
+    # ---- issue 17: sizes checked before memory is taken (flexwarp.io.budget) ----
+    from flexwarp.io import budget
+
+    counts = budget.Counts(topo["n_node"], topo["n_elem"], topo["n_joint"], topo["n_jcoord"])
+    budget.check_model(counts, nb, device, f"the model ({counts.text()})")
+    # ---- end issue 17 ----
     params = [b.instance_arrays() for b in builders]
     arrays = {}
     for name, dtype in WARP_DTYPES.items():

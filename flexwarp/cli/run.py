@@ -19,6 +19,7 @@ DESCRIPTION = """Simulate --batch copies of a TOML scene file (docs/scene_format
   flexwarp run examples/scenes/four_bar.toml --out run.npz --batch 8
   flexwarp run arm.toml --t-end 60 --checkpoint ck.npz --checkpoint-every 500   # Ctrl-C keeps ck.npz
   flexwarp run arm.toml --resume ck.npz --out run.npz       # t_end, dt, batch, device from the checkpoint
+  flexwarp run arm.toml --batch 4096 --check                # validate the scene and the run's sizes only
 
 Exit codes: 0 ok, 2 bad input, 3 an instance failed (the others ran on), 130 interrupted."""
 
@@ -37,6 +38,9 @@ def add_arguments(p):
     p.add_argument("--t-end", type=nonneg_float, metavar="T",
                    help=f"end time [s] (default: the scene's [solver] t_end, {resumed})")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--check", action="store_true",
+                   help="only validate: read the scene and check the run's sizes (steps, memory at --batch on "
+                        "--device; limits in flexwarp.io.budget), then stop without simulating")
     p.add_argument("--checkpoint", metavar="FILE.npz",
                    help="checkpoint .npz of the full state, written at the end, every --checkpoint-every steps and "
                         "on Ctrl-C (default: not written)")
@@ -75,6 +79,13 @@ def run(args) -> int:
     args.started = time.time()
     device = _prepare(args)
     scene = load_scene(args.scene)
+    if args.resume is None:
+        summary = _check_sizes(args, scene, device)
+        if args.check:
+            print(summary)
+            return EXIT_OK
+    elif args.check:
+        raise InputError("--check: validates a run from t = 0; expected no --resume")
     try:
         res = run_scene(scene, batch=args.batch, device=device, dt=args.dt, t_end=args.t_end,
                         progress=not args.quiet, checkpoint=args.checkpoint, checkpoint_every=args.checkpoint_every,
@@ -90,6 +101,27 @@ def run(args) -> int:
     if args.out:
         print(f"wrote {args.out}: positions {res.positions.shape}, rotations {res.rotations.shape}")
     return EXIT_FAILED if res.failed else EXIT_OK
+
+
+def _check_sizes(args, scene, device) -> str:
+    """Refuses a run whose step count, model or recording does not fit (flexwarp.io.budget) before anything is
+    allocated; returns a one-line summary of the sizes."""
+    from flexwarp.io import budget
+
+    builder, record, spec = scene
+    dt = spec.dt if args.dt is None else args.dt
+    t_end = spec.t_end if args.t_end is None else args.t_end
+    flags = "/".join(f for f, v in (("--dt", args.dt), ("--t-end", args.t_end)) if v is not None)
+    steps = budget.check_steps(t_end, dt, flags or f"{args.scene}: solver.dt")
+    batch = args.batch or 1
+    counts = budget.Counts.of_builder(builder)
+    records = steps // record.every + 2
+    rec = budget.recording_bytes(batch, records, len(record.nodes)) + records * counts.n_node * 128
+    what = f"{args.scene} ({counts.text()})"
+    budget.check_model(counts, batch, device, what, extra={"recording": rec})
+    total = sum(budget.model_bytes(counts, batch).values()) + rec
+    return (f"{args.scene}: ok: {counts.text()}, {steps} steps of {dt:g} s, batch {batch}: about "
+            f"{total / budget.GB:.3g} GB on {device}")
 
 
 def resume_command(args, checkpoint) -> str:

@@ -25,13 +25,12 @@ field (``joint[2].axis``, 0-based index of the table in the file), the value and
 """
 from __future__ import annotations
 
-import re
-import tomllib
 from pathlib import Path
 
 from flexwarp.builder import SceneBuilder
 from flexwarp.errors import InputError
-from flexwarp.io import readers, scene_tables
+from flexwarp.io import budget, readers, scene_tables
+from flexwarp.io.input_files import check_data, one_line, parse_toml, read_input_text
 from flexwarp.io.locate import Context, Where
 from flexwarp.io.mechanism_checks import check_attached, check_constraints, check_grounded
 from flexwarp.io.scene_schema import SCENE, TOP_KEYS
@@ -41,32 +40,18 @@ __all__ = ["load_scene", "read_source"]
 
 
 def _read_text(p: Path) -> str:
-    try:
-        return p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"scene file {str(p)!r} does not exist") from None
-    except IsADirectoryError:
-        raise InputError(f"scene file {str(p)!r} is a directory, expected a .toml file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"scene file {str(p)!r} cannot be read: {e}") from None
+    return read_input_text(p, "scene file")
 
 
 def _parse_toml(text: str, label: str) -> dict:
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        msg = str(e)
-        m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
-        if m:
-            msg = msg[: m.start()].strip()
-            raise InputError(f"{label}:{m.group(1)}: invalid TOML (column {m.group(2)}): {msg}") from None
-        raise InputError(f"{label}: invalid TOML: {msg}") from None
+    return parse_toml(text, label, Context(label, text))
 
 
 def read_source(path_or_text, base_dir=None):
     """(data dict, text or None, label for messages, base folder of relative paths) of a scene given as a path,
     TOML text or an already parsed dict."""
     if isinstance(path_or_text, dict):
+        check_data(path_or_text, "<scene>")
         return path_or_text, None, "<scene>", Path(base_dir or ".")
     is_path = isinstance(path_or_text, Path) or (isinstance(path_or_text, str) and "\n" not in path_or_text
                                                  and "=" not in path_or_text)
@@ -97,29 +82,71 @@ def load_scene(path_or_text, base_dir=None, check=True):
 
     check: also build the model once and reject an over-constrained loop (rank-deficient constraint Jacobian at the
     initial configuration, see flexwarp.io.mechanism_checks.check_constraints). The returned builder carries
-    `scene_info` (names -> nodes)."""
+    `scene_info` (names -> nodes). Sizes are checked before anything is built (flexwarp.io.budget)."""
+    try:
+        return _load_scene(path_or_text, base_dir, check)
+    except InputError as e:
+        if "\n" in str(e):  # a message that embeds a multi-line repr (an array) is put on one line
+            raise InputError(one_line(e)) from None
+        raise
+
+
+def _load_scene(path_or_text, base_dir, check):
     data, text, label, base = read_source(path_or_text, base_dir)
     ctx = Context(label, text)
     readers.check_keys(ctx, Where(""), data, TOP_KEYS)
     scene = SCENE.read(ctx, Where("scene"), data.get("scene", {}))
+    _precount(ctx, data)
     name = scene.get("name", Path(label).stem if label != "<scene>" else "scene")
     b = SceneBuilder(gravity=scene["gravity"], inertia=scene["inertia"])
     sc = SceneContext(ctx, data, b, SceneInfo(name=name, source=label), base)
     _named_tables(sc)
-    scene_tables.read_urdf(sc, scene)
-    scene_tables.read_bodies(sc)
-    scene_tables.read_beams(sc)
-    scene_tables.read_masses(sc)
-    scene_tables.read_joints(sc)
-    scene_tables.read_loads(sc)
-    scene_tables.read_initial(sc)
-    record = scene_tables.read_record(sc)
-    solver = scene_tables.read_solver(sc)
+    for table, read in (("scene", scene_tables.read_urdf), ("body", scene_tables.read_bodies),
+                        ("beam", scene_tables.read_beams), ("mass", scene_tables.read_masses),
+                        ("joint", scene_tables.read_joints), ("load", scene_tables.read_loads),
+                        ("initial", scene_tables.read_initial)):
+        _guarded(ctx, table, read, *((sc, scene) if table == "scene" else (sc,)))
+    record = _guarded(ctx, "record", scene_tables.read_record, sc)
+    solver = _guarded(ctx, "solver", scene_tables.read_solver, sc)
+    budget.check_steps(solver.t_end, solver.dt, f"{ctx.prefix(Where('solver') / 'dt')}solver.dt")
     if not b.node_pose:
         raise ctx.fail(None, "the scene has no bodies, beams or URDF links: expected at least one [[body]] or [[beam]]")
     check_attached(sc)
     check_grounded(sc)
     b.scene_info = sc.info
+    counts = budget.Counts.of_builder(b)
+    ctx.wrap(Where(""), budget.check_model, counts, 1, "cpu", f"the scene ({counts.text()})")
     if check:
         check_constraints(b, ctx)
     return b, record, solver
+
+
+def _guarded(ctx, table, fn, *args):
+    """fn(*args), an arithmetic overflow of finite input values refused as an InputError naming the table."""
+    try:
+        return fn(*args)
+    except (ArithmeticError, ValueError) as e:
+        if isinstance(e, InputError):
+            raise
+        raise ctx.fail(Where(table), f"the values give a non-finite result ({type(e).__name__}: {one_line(e)[:80]}); "
+                                     "expected values of physical size") from None
+
+
+def _precount(ctx, data):
+    """Nodes and joint constraint rows the tables ask for, refused (flexwarp.io.budget) before anything is built."""
+    nodes = rows = 0
+    for key, per in (("body", 1), ("beam", None), ("joint", 6)):
+        items = data.get(key, [])
+        if not isinstance(items, list):
+            continue
+        for i, it in enumerate(items):
+            ne = it.get("elements", 1) if isinstance(it, dict) else 1
+            ne = ne if isinstance(ne, int) and not isinstance(ne, bool) and 0 < ne <= 10**9 else 1
+            if per == 6:
+                rows += 6
+            else:
+                nodes += per or ne + 1
+            try:
+                budget.check_counts(budget.Counts(nodes, 0, rows // 6, 0), "the scene")
+            except InputError as e:
+                raise ctx.fail(Where(key, i), f"{e} (counted up to this table)") from None

@@ -28,15 +28,16 @@ import math
 import xml.etree.ElementTree as ET
 import xml.parsers.expat as expat
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from flexwarp import se3np
 from flexwarp.builder import Drive, SceneBuilder, beam_frame
 from flexwarp.errors import InputError
+from flexwarp.io import budget
 from flexwarp.io.drive_tables import parse_drive, read_coordinates
-from flexwarp.io.locate import Context, Where
+from flexwarp.io.input_files import MAX_MAGNITUDE, one_line, read_input_bytes
+from flexwarp.io.locate import Context, Where, show
 from flexwarp.io.section_tables import parse_material, parse_section
 from flexwarp.kernels.codes import JointType
 from flexwarp.sections import Material, Section
@@ -55,17 +56,22 @@ def rpy_matrix(rpy) -> np.ndarray:
     return rz @ ry @ rx
 
 
+def _check_urdf_size(doc):
+    """Refuses more links or joints than flexwarp.io.budget allows, before anything is built."""
+    links = sum(1 for el in doc.root if el.tag == "link")
+    joints = sum(1 for el in doc.root if el.tag == "joint")
+    try:
+        budget.check_counts(budget.Counts(links, 0, joints, 0), "the URDF")
+    except InputError as e:
+        raise doc.fail(doc.root, str(e)) from None
+
+
 class _Doc:
     """Parsed URDF with the line of every element (expat gives line numbers; ElementTree alone does not)."""
 
     def __init__(self, path):
         self.path = str(path)
-        try:
-            data = Path(path).read_bytes()
-        except FileNotFoundError:
-            raise InputError(f"URDF file {self.path!r} does not exist") from None
-        except OSError as e:
-            raise InputError(f"URDF file {self.path!r} cannot be read: {e.strerror or e}") from None
+        data = read_input_bytes(path, "URDF file")  # regular files only, size bound (issue 17)
         self.lines = {}
         stack, roots = [], []
         p = expat.ParserCreate()
@@ -84,7 +90,10 @@ class _Doc:
             p.Parse(data, True)
         except expat.ExpatError as e:
             raise InputError(f"{self.path}:{e.lineno}: invalid XML: {expat.ErrorString(e.code)}") from None
+        except RecursionError:
+            raise InputError(f"{self.path}: XML nested too deeply") from None
         self.root = roots[0]
+        _check_urdf_size(self)
         if self.root.tag != "robot":
             raise self.fail(self.root, f"expected a <robot> root element, got <{self.root.tag}>")
 
@@ -103,11 +112,15 @@ class _Doc:
         except ValueError:
             v = None
         if v is None or v.shape != (n,) or not np.all(np.isfinite(v)):
-            raise self.fail(el, f"{what} <{el.tag} {attr}>: expected {n} finite number(s), got {s!r}")
+            raise self.fail(el, f"{what} <{el.tag} {attr}>: expected {n} finite number(s), got {show(s)}")
+        big = MAX_MAGNITUDE
+        if np.any((v != 0) & ((np.abs(v) > big) | (np.abs(v) < 1 / big))):
+            raise self.fail(el, f"{what} <{el.tag} {attr}>: expected 0 or numbers of magnitude in [{1 / big:g}, "
+                                f"{big:g}] (SI units), got {show(s)}")
         if positive and np.any(v <= 0):
-            raise self.fail(el, f"{what} <{el.tag} {attr}>: expected a positive number, got {s!r}")
+            raise self.fail(el, f"{what} <{el.tag} {attr}>: expected a positive number, got {show(s)}")
         if nonneg and np.any(v < 0):
-            raise self.fail(el, f"{what} <{el.tag} {attr}>: expected a number >= 0, got {s!r}")
+            raise self.fail(el, f"{what} <{el.tag} {attr}>: expected a number >= 0, got {show(s)}")
         return v
 
     def origin(self, el, what):
@@ -424,6 +437,15 @@ def load_urdf(path, flexible=None, builder: SceneBuilder | None = None, gravity=
     drives: {joint: Drive (or list)}; damping: {joint: N m s/rad or N s/m} (overrides <dynamics damping>);
     q_init: {joint: initial coordinate(s) [rad or m]}. ctx: scene-file context (drives/q_init given as
     (Where, raw TOML value) pairs are then parsed with its messages)."""
+    try:
+        return _load_urdf(path, flexible, builder, gravity, inertia, drives, damping, q_init, ctx)
+    except InputError as e:
+        if "\n" in str(e):  # a message that embeds a multi-line repr is put on one line
+            raise InputError(one_line(e)) from None
+        raise
+
+
+def _load_urdf(path, flexible, builder, gravity, inertia, drives, damping, q_init, ctx):
     doc = _Doc(path)
     b = builder if builder is not None else SceneBuilder(gravity=gravity, inertia=inertia)
     flexible = dict(flexible or {})

@@ -6,12 +6,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from flexwarp.errors import InputError
-from flexwarp.io import readers
+from flexwarp.io import budget, readers
+from flexwarp.io.input_files import check_data, parse_toml, read_input_text
 from flexwarp.io.locate import Context, Where
 from flexwarp.sections import MATERIALS
 from flexwarp.studies.sweep.distributions import Distribution
@@ -42,20 +41,13 @@ class SweepConfig:
     @staticmethod
     def load(path) -> "SweepConfig":
         p = Path(path)
-        try:
-            text = p.read_text()
-        except FileNotFoundError:
-            raise InputError(f"config file {str(p)!r} does not exist") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise InputError(f"config file {str(p)!r} cannot be read: {e}") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise InputError(f"{p}: not valid TOML: {e}") from None
-        return read_config(Context(str(p), text), data)
+        text = read_input_text(p, "config file")
+        ctx = Context(str(p), text)
+        return read_config(ctx, parse_toml(text, str(p), ctx, invalid="not valid TOML"))
 
     @staticmethod
     def from_dict(data: dict, label: str = "sweep config") -> "SweepConfig":
+        check_data(data, label)
         return read_config(Context(label), data)
 
     # ---- derived ----
@@ -98,6 +90,7 @@ def read_config(ctx: Context, data) -> SweepConfig:
     samples = _sample_count(ctx, top, params)
     scalars = {f.name: top[f.name] for f in TOP.fields if f.name in top and f.name not in ("samples", "base", "params")}
     cfg = SweepConfig(base=base, params=params, samples=samples, **scalars)
+    budget.check_steps(cfg.t_end, cfg.dt, f"{ctx.prefix(_TOP / 'dt')}dt")
     if cfg.n_steps < 1:
         raise ctx.fail(_TOP / "t_end", f"t_end = {cfg.t_end} is shorter than one step dt = {cfg.dt}")
     return cfg

@@ -1,0 +1,219 @@
+"""Input files read at the edge (issue 17): regular files only, a size bound, TOML parsed with a nesting bound, and
+one-line messages.
+
+Scene files, sweep configs and URDF files come in through `read_input_bytes` / `read_input_text`: a path that is
+missing, a directory, a device, fifo or socket (/dev/zero, a named pipe) or larger than the bound is refused in one
+line before anything is read without bound. `parse_toml` refuses nesting deeper than MAX_NESTING (tomllib recurses
+on nested arrays and inline tables) and integers of more digits than Python converts, instead of a RecursionError or
+ValueError.
+"""
+from __future__ import annotations
+
+import math
+import os
+import re
+import stat
+import tomllib
+
+from flexwarp.errors import InputError
+
+MAX_INPUT_MB_ENV = "FLEXWARP_MAX_INPUT_MB"
+DEFAULT_MAX_INPUT_MB = 64.0
+"""Largest input file read [MiB] unless FLEXWARP_MAX_INPUT_MB says otherwise."""
+MAX_NESTING = 32
+"""Deepest nesting of TOML arrays, inline tables and tables (the scene and sweep formats need 4)."""
+MAX_INT_DIGITS = 30
+"""Longest integer literal in a TOML input (an int64 has 19 digits)."""
+
+_WS = re.compile(r"\s*\n\s*")
+
+
+def one_line(text: str) -> str:
+    """`text` on one line: every line break (with the indentation around it) becomes one space."""
+    return _WS.sub(" ", str(text)).strip()
+
+
+def max_input_bytes() -> int:
+    raw = os.environ.get(MAX_INPUT_MB_ENV)
+    if raw is None:
+        return int(DEFAULT_MAX_INPUT_MB * 2**20)
+    try:
+        mb = float(raw)
+    except ValueError:
+        mb = float("nan")
+    if not (mb > 0 and mb < 2**40):
+        raise InputError(f"{MAX_INPUT_MB_ENV}: expected a positive number of MiB, got {raw!r}")
+    return int(mb * 2**20)
+
+
+def read_input_bytes(path, what: str) -> bytes:
+    """The bytes of a regular input file of at most max_input_bytes(); `what` names it in messages ("scene file",
+    "URDF file")."""
+    p = os.fspath(path)
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise InputError(f"{what} {p!r} does not exist") from None
+    except (OSError, ValueError) as e:
+        raise InputError(f"{what} {p!r} cannot be read: {getattr(e, 'strerror', None) or e}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{what} {p!r} is a directory, expected a file")
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{what} {p!r} is not a regular file (a device, fifo or socket), expected a file")
+    limit = max_input_bytes()
+    too_big = (f"{what} {p!r} is larger than {limit / 2**20:g} MiB; expected a smaller file (allow it with "
+               f"{MAX_INPUT_MB_ENV}=<MiB>)")
+    if st.st_size > limit:
+        raise InputError(too_big)
+    try:
+        with open(p, "rb") as f:
+            data = f.read(limit + 1)  # files of /proc report size 0: read no more than the bound
+    except OSError as e:
+        raise InputError(f"{what} {p!r} cannot be read: {e.strerror or e}") from None
+    if len(data) > limit:
+        raise InputError(too_big)
+    return data
+
+
+def read_input_text(path, what: str) -> str:
+    """A regular UTF-8 input file as text (see read_input_bytes)."""
+    data = read_input_bytes(path, what)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise InputError(f"{what} {os.fspath(path)!r} is not UTF-8 text (byte {e.start}): expected a text file") \
+            from None
+
+
+def _scan(text: str):
+    """(deepest bracket nesting, its line; longest integer literal, its line) outside strings and comments."""
+    depth = deepest = deep_line = longest = long_line = 0
+    line, i, n = 1, 0, len(text)
+    while i < n:
+        c = text[i]
+        if c == "\n":
+            line += 1
+        elif c == "#":
+            j = text.find("\n", i)
+            i = n if j < 0 else j
+            continue
+        elif c in "\"'":
+            delim = text[i:i + 3] if text.startswith(c * 3, i) else c
+            j, esc = i + len(delim), c == '"'
+            while j < n and not text.startswith(delim, j):
+                if text[j] == "\n":
+                    if len(delim) == 1:
+                        break
+                    line += 1
+                j += 2 if (esc and text[j] == "\\") else 1
+            i = j + len(delim)
+            continue
+        elif c in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest, deep_line = depth, line
+        elif c in "]}":
+            depth = max(0, depth - 1)
+        elif c.isdigit():
+            j = i
+            while j < n and (text[j].isdigit() or text[j] == "_"):
+                j += 1
+            integer = (i == 0 or text[i - 1] in " \t=[,{+-") and (j == n or text[j] not in ".eE")
+            if integer and j - i > longest:
+                longest, long_line = j - i, line
+            i = j
+            continue
+        i += 1
+    return deepest, deep_line, longest, long_line
+
+
+MAX_MAGNITUDE = 1e30
+"""Largest magnitude of a number in an input file (SI units); 0 or at least 1/MAX_MAGNITUDE below. Derived values
+(second moments of area d^4, stiffness E I, ...) of such numbers stay finite."""
+
+
+def _where_of(path: tuple, ctx):
+    """The Where of a key path in parsed TOML that the context's locator finds a line for (best effort)."""
+    from flexwarp.io.locate import Where
+
+    keys = [k for k in path]
+    for cut in range(len(keys), 0, -1):
+        head, rest = keys[:cut], keys[cut:]
+        if any(isinstance(k, int) for k in head):
+            continue
+        table = ".".join(str(k) for k in head)
+        index = rest[0] if rest and isinstance(rest[0], int) else None
+        w = Where(table, index, tuple(rest[1:] if index is not None else rest))
+        if ctx is not None and ctx.loc.line(w):
+            return w
+    return Where(str(keys[0]) if keys else "", None, tuple(keys[1:]))
+
+
+def check_data(data, label: str, ctx=None):
+    """Refuses parsed data (TOML, or a dict given through the API) nested deeper than MAX_NESTING, holding an
+    integer of more than MAX_INT_DIGITS digits or a number beyond MAX_MAGNITUDE (or non-zero below its inverse).
+    Iterative: no recursion on deep data. ctx (flexwarp.io.locate.Context): messages name line and field."""
+    big, stack = 10**MAX_INT_DIGITS, [(data, ())]
+
+    def fail(path, message):
+        if ctx is None:
+            return InputError(f"{label}: {'.'.join(map(str, path))}: {message}" if path else f"{label}: {message}")
+        return ctx.fail(_where_of(path, ctx), message)
+
+    while stack:
+        v, path = stack.pop()
+        if len(path) > MAX_NESTING:
+            raise fail(path[:3], f"nesting of keys, arrays or tables deeper than {MAX_NESTING} levels; expected the "
+                                 "flat tables of the format")
+        if isinstance(v, dict):
+            stack.extend((x, path + (k,)) for k, x in v.items())
+        elif isinstance(v, (list, tuple)):
+            stack.extend((x, path + (i,)) for i, x in enumerate(v))
+        elif isinstance(v, bool):
+            continue
+        elif isinstance(v, int) and abs(v) >= big:
+            raise fail(path, f"an integer of more than {MAX_INT_DIGITS} digits; expected at most {MAX_INT_DIGITS} "
+                             "digits")
+        elif isinstance(v, float) and math.isfinite(v) and v != 0 and not (
+                1 / MAX_MAGNITUDE <= abs(v) <= MAX_MAGNITUDE):
+            raise fail(path, f"expected 0 or a number of magnitude in [{1 / MAX_MAGNITUDE:g}, {MAX_MAGNITUDE:g}] "
+                             f"(SI units), got {v!r}")
+
+
+_KEY_LINE = re.compile(r"^\s*([A-Za-z0-9_\-.\"' ]{1,80}?)\s*=")
+
+
+def _key_before(text: str, line: int) -> str:
+    """"key: " of the key-value line at or above `line` (1-based), or "" (for messages)."""
+    lines = text.split("\n", line)[:line]
+    for ln in reversed(lines[-200:]):
+        m = _KEY_LINE.match(ln)
+        if m:
+            return f"{m.group(1).strip()}: "
+    return ""
+
+
+def parse_toml(text: str, label: str, ctx=None, invalid: str = "invalid TOML") -> dict:
+    """Parsed TOML; a syntax error, nesting deeper than MAX_NESTING, an integer longer than MAX_INT_DIGITS or a
+    number beyond MAX_MAGNITUDE is an InputError "label:line: ..." (ctx: a Context of the text, for lines and
+    fields of the numbers; invalid: the words that name a syntax error)."""
+    deepest, deep_line, longest, long_line = _scan(text)
+    if deepest > MAX_NESTING:
+        raise InputError(f"{label}:{deep_line}: {_key_before(text, deep_line)}nesting of arrays and inline tables "
+                         f"deeper than {MAX_NESTING} levels; expected the flat tables of the format")
+    if longest > MAX_INT_DIGITS:
+        raise InputError(f"{label}:{long_line}: {_key_before(text, long_line)}an integer of {longest} digits; expected "
+                         f"at most {MAX_INT_DIGITS} digits (write large values as floats, e.g. 1e30)")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        msg = one_line(e)
+        m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
+        if m:
+            raise InputError(f"{label}:{m.group(1)}: {invalid} (column {m.group(2)}): {msg[: m.start()].strip()}") \
+                from None
+        raise InputError(f"{label}: {invalid}: {msg}") from None
+    except (RecursionError, ValueError, OverflowError, MemoryError) as e:
+        raise InputError(f"{label}: {invalid}: {one_line(e)[:200]}") from None
+    check_data(data, label, ctx)
+    return data
