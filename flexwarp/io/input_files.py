@@ -18,12 +18,14 @@ import tomllib
 from flexwarp.errors import InputError
 
 MAX_INPUT_MB_ENV = "FLEXWARP_MAX_INPUT_MB"
-DEFAULT_MAX_INPUT_MB = 64.0
+DEFAULT_MAX_INPUT_MB = 4.0
 """Largest input file read [MiB] unless FLEXWARP_MAX_INPUT_MB says otherwise."""
 MAX_NESTING = 32
 """Deepest nesting of TOML arrays, inline tables and tables (the scene and sweep formats need 4)."""
 MAX_INT_DIGITS = 30
 """Longest integer literal in a TOML input (an int64 has 19 digits)."""
+MAX_LINE = 100_000
+"""Longest line of a TOML input [characters] (the longest array of the formats is a 6x6 matrix)."""
 
 _WS = re.compile(r"\s*\n\s*")
 
@@ -81,50 +83,33 @@ def read_input_text(path, what: str) -> str:
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise InputError(f"{what} {os.fspath(path)!r} is not UTF-8 text (byte {e.start}): expected a text file") \
-            from None
+        line = data.count(b"\n", 0, e.start) + 1
+        raise InputError(f"{os.fspath(path)}:{line}: {what} is not UTF-8 text (byte {e.start}): expected a text "
+                         "file") from None
+
+
+_TOKEN = re.compile(r'''"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"?|'[^'\n]*'?'''
+                    r"|#[^\n]*|[\[\]{}]|\d[\d_]*")
 
 
 def _scan(text: str):
     """(deepest bracket nesting, its line; longest integer literal, its line) outside strings and comments."""
-    depth = deepest = deep_line = longest = long_line = 0
-    line, i, n = 1, 0, len(text)
-    while i < n:
-        c = text[i]
-        if c == "\n":
-            line += 1
-        elif c == "#":
-            j = text.find("\n", i)
-            i = n if j < 0 else j
-            continue
-        elif c in "\"'":
-            delim = text[i:i + 3] if text.startswith(c * 3, i) else c
-            j, esc = i + len(delim), c == '"'
-            while j < n and not text.startswith(delim, j):
-                if text[j] == "\n":
-                    if len(delim) == 1:
-                        break
-                    line += 1
-                j += 2 if (esc and text[j] == "\\") else 1
-            i = j + len(delim)
-            continue
-        elif c in "[{":
+    depth = deepest = deep_at = longest = long_at = 0
+    for m in _TOKEN.finditer(text):
+        c = m.group()[0]
+        if c in "[{":
             depth += 1
             if depth > deepest:
-                deepest, deep_line = depth, line
+                deepest, deep_at = depth, m.start()
         elif c in "]}":
             depth = max(0, depth - 1)
         elif c.isdigit():
-            j = i
-            while j < n and (text[j].isdigit() or text[j] == "_"):
-                j += 1
-            integer = (i == 0 or text[i - 1] in " \t=[,{+-") and (j == n or text[j] not in ".eE")
-            if integer and j - i > longest:
-                longest, long_line = j - i, line
-            i = j
-            continue
-        i += 1
-    return deepest, deep_line, longest, long_line
+            i, j = m.span()
+            n = j - i
+            if n > longest and (i == 0 or text[i - 1] in " \t=[,{+-") and (j == len(text) or text[j] not in ".eE"):
+                longest, long_at = n, i
+    line = lambda at: text.count("\n", 0, at) + 1  # noqa: E731
+    return deepest, line(deep_at), longest, line(long_at)
 
 
 MAX_MAGNITUDE = 1e30
@@ -152,10 +137,13 @@ def _where_of(path: tuple, ctx):
 def check_data(data, label: str, ctx=None):
     """Refuses parsed data (TOML, or a dict given through the API) nested deeper than MAX_NESTING, holding an
     integer of more than MAX_INT_DIGITS digits or a number beyond MAX_MAGNITUDE (or non-zero below its inverse).
-    Iterative: no recursion on deep data. ctx (flexwarp.io.locate.Context): messages name line and field."""
+    Iterative: no recursion on deep data. ctx (flexwarp.io.locate.Context, or a function that makes it when needed):
+    messages name line and field."""
     big, stack = 10**MAX_INT_DIGITS, [(data, ())]
 
     def fail(path, message):
+        nonlocal ctx
+        ctx = ctx() if callable(ctx) else ctx
         if ctx is None:
             return InputError(f"{label}: {'.'.join(map(str, path))}: {message}" if path else f"{label}: {message}")
         return ctx.fail(_where_of(path, ctx), message)
@@ -197,6 +185,11 @@ def parse_toml(text: str, label: str, ctx=None, invalid: str = "invalid TOML") -
     """Parsed TOML; a syntax error, nesting deeper than MAX_NESTING, an integer longer than MAX_INT_DIGITS or a
     number beyond MAX_MAGNITUDE is an InputError "label:line: ..." (ctx: a Context of the text, for lines and
     fields of the numbers; invalid: the words that name a syntax error)."""
+    longest_line = max(map(len, text.split("\n"))) if text else 0
+    if longest_line > MAX_LINE:
+        at = next(i for i, ln in enumerate(text.split("\n"), 1) if len(ln) == longest_line)
+        raise InputError(f"{label}:{at}: {_key_before(text, at)}a line of {longest_line} characters, more than "
+                         f"{MAX_LINE}; expected the short lines of the format")
     deepest, deep_line, longest, long_line = _scan(text)
     if deepest > MAX_NESTING:
         raise InputError(f"{label}:{deep_line}: {_key_before(text, deep_line)}nesting of arrays and inline tables "

@@ -12,7 +12,7 @@ import re
 import numpy as np
 
 from flexwarp import se3np
-from flexwarp.io.locate import Where
+from flexwarp.io.locate import Where, show
 
 NAME_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 MAX_INT = 2**62  # integers beyond this are refused before any arithmetic
@@ -30,7 +30,7 @@ def check_keys(ctx, where, d, allowed):
         if k not in allowed:
             close = difflib.get_close_matches(str(k), allowed, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ctx.fail(where / k, f"unknown key {k!r}{hint}; expected one of: {', '.join(allowed)}")
+            raise ctx.fail(where / show(k, 60), f"unknown key {show(k)}{hint}; expected one of: {', '.join(allowed)}")
 
 
 def is_number(v):

@@ -44,7 +44,7 @@ def _read_text(p: Path) -> str:
 
 
 def _parse_toml(text: str, label: str) -> dict:
-    return parse_toml(text, label, Context(label, text))
+    return parse_toml(text, label, lambda: Context(label, text))
 
 
 def read_source(path_or_text, base_dir=None):

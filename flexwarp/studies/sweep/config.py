@@ -42,8 +42,8 @@ class SweepConfig:
     def load(path) -> "SweepConfig":
         p = Path(path)
         text = read_input_text(p, "config file")
-        ctx = Context(str(p), text)
-        return read_config(ctx, parse_toml(text, str(p), ctx, invalid="not valid TOML"))
+        data = parse_toml(text, str(p), lambda: Context(str(p), text), invalid="not valid TOML")
+        return read_config(Context(str(p), text), data)
 
     @staticmethod
     def from_dict(data: dict, label: str = "sweep config") -> "SweepConfig":
