@@ -30,7 +30,8 @@ def check_keys(ctx, where, d, allowed):
         if k not in allowed:
             close = difflib.get_close_matches(str(k), allowed, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ctx.fail(where / show(k, 60), f"unknown key {show(k)}{hint}; expected one of: {', '.join(allowed)}")
+            key = k if len(str(k)) <= 80 else show(k, 60)  # a long key is shown cut
+            raise ctx.fail(where / key, f"unknown key {show(k)}{hint}; expected one of: {', '.join(allowed)}")
 
 
 def is_number(v):
