@@ -434,6 +434,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     sys.setrecursionlimit(20_000)  # the writer of mutated data recurses on deep values
     work, keep = Path(args.work), Path(args.keep)
+    shutil.rmtree(keep, ignore_errors=True)
     work.mkdir(parents=True, exist_ok=True)
     keep.mkdir(parents=True, exist_ok=True)
     _warm_up()

@@ -31,6 +31,7 @@ import warp as wp
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from flexwarp.envs import control as ctl
+from flexwarp.envs import validation as valid
 from flexwarp.envs.failures import failure_codes, failure_reasons
 from flexwarp.envs.observation import make_spaces, numpy_dtype, observation, observation_slices, tip_terms
 from flexwarp.envs.rewards import default_reward, penalize_failures, user_reward
@@ -41,9 +42,7 @@ from flexwarp.solver import GeneralizedAlpha, SolverOptions
 
 
 def _check_count(name: str, value) -> int:
-    if not (isinstance(value, (int, np.integer)) and value >= 1):
-        raise InputError(f"{name} must be an integer >= 1, got {value!r}")
-    return int(value)
+    return valid.check_count(name, value)
 
 
 class ManipulatorEnv(VectorEnv):
@@ -83,8 +82,16 @@ class ManipulatorEnv(VectorEnv):
         self.num_envs = _check_count("num_envs", num_envs)
         self.substeps = _check_count("substeps", substeps)
         self.max_episode_steps = _check_count("max_episode_steps", max_episode_steps)
-        if not (math.isfinite(init_noise) and init_noise >= 0):
-            raise InputError(f"init_noise must be >= 0, got {init_noise!r}")
+        # ---- issue 17: every argument checked at the edge (flexwarp.envs.validation) ----
+        seed = valid.check_seed(seed)
+        init_noise = valid.check_real("init_noise", init_noise, 0.0)
+        success_radius = valid.check_real("success_radius", success_radius, 0.0, open_low=True, optional=True)
+        state_bound = valid.check_real("state_bound", state_bound, 0.0, open_low=True)
+        for wname, wval in (("deflection_weight", deflection_weight), ("action_weight", action_weight),
+                            ("failure_penalty", failure_penalty), ("dt", dt), ("rho_inf", rho_inf)):
+            valid.check_real(wname, wval)
+        device = valid.check_env_device(device)
+        self.allow_grad = False  # actions that require grad are refused (validation.check_action)
         self.scene = as_scene(scene)
         self.control = control
         self.reward_fn = reward_fn
@@ -210,6 +217,7 @@ class ManipulatorEnv(VectorEnv):
 
     def observe(self) -> torch.Tensor:
         """Current observation (B, obs_dim) (a new tensor)."""
+        valid.check_open(self)
         return observation(self._terms()).to(self.obs_dtype)
 
     def default_reward(self, terms, action):
@@ -256,26 +264,11 @@ class ManipulatorEnv(VectorEnv):
         self.episode_length[rows] = 0
 
     def _mask_from(self, options):
-        if not options:
-            return None
-        if options.get("reset_mask") is not None:
-            m = options["reset_mask"]
-            m = torch.as_tensor(m if torch.is_tensor(m) else np.asarray(m), device=self.device).to(torch.bool)
-            m = m.reshape(-1)
-            if m.numel() != self.num_envs:
-                raise InputError(f"reset_mask must have {self.num_envs} entries, got {m.numel()}")
-            return m
-        if options.get("env_ids") is not None:
-            m = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-            m[torch.as_tensor(options["env_ids"], dtype=torch.long, device=self.device)] = True
-            return m
-        return None
+        return valid.check_options(options, self.num_envs, self.device)
 
     def _advance(self, action) -> torch.Tensor:
         """Clips `action` into action_buffer and runs the substeps; returns the clipped action."""
-        a = torch.as_tensor(action, device=self.device).to(torch.float64)
-        if a.shape != (self.num_envs, self.num_act):
-            raise InputError(f"action must have shape {(self.num_envs, self.num_act)}, got {tuple(a.shape)}")
+        a = valid.check_action(action, (self.num_envs, self.num_act), self.device, self.allow_grad).to(torch.float64)
         torch.clamp(a, -self.action_limit, self.action_limit, out=self.action_buffer)
         a, idx = self.action_buffer, self._act
         for _ in range(self.substeps):
@@ -299,6 +292,8 @@ class ManipulatorEnv(VectorEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Resets all instances, or only those in options["reset_mask"] (bool, (B,)) / options["env_ids"]
         (the first reset always covers all). Returns (obs, info)."""
+        valid.check_open(self)
+        seed = valid.check_seed(seed)
         if seed is not None:
             super().reset(seed=int(seed))  # gymnasium's np_random; the env draws from its own torch generator
             self._gen.manual_seed(int(seed))
@@ -312,6 +307,7 @@ class ManipulatorEnv(VectorEnv):
     def step(self, actions):
         """Applies `actions` (B, num_act), clipped to the action limits, for substeps * dt and returns
         (obs, reward, terminated, truncated, info); finished instances are reset (same step)."""
+        valid.check_open(self)
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
         a = self._advance(actions)

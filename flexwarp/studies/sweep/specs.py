@@ -80,7 +80,7 @@ def check_samples(config: SweepConfig, values: np.ndarray):
                         f"(sample {i}: {shown})")
     if msgs:
         hint = " (sample `wall` instead of d_inner to keep tubes valid)" if any("d_inner" in m for m in msgs) else ""
-        raise InputError("invalid samples, fix the distributions" + hint + ":\n  " + "\n  ".join(msgs))
+        raise InputError("invalid samples, fix the distributions" + hint + ": " + "; ".join(msgs))  # one line
 
 
 def link_mass(config: SweepConfig, values) -> float:
