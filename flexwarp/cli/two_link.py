@@ -71,7 +71,7 @@ def _steps(text: str) -> list[float]:
 
 def _check(args):
     """Everything that can be refused before a run starts: options, device, output paths."""
-    from flexwarp.io.atomic import check_writable
+    from flexwarp.io.atomic import check_writable, remove_stale_temps
     from flexwarp.studies.two_link import TABLE_NAME, model_label
 
     if args.study:
@@ -90,6 +90,7 @@ def _check(args):
     for opt, path in (("--out", args.out), ("--plot", args.plot)):
         if path is not None:
             check_writable(path, opt)
+            remove_stale_temps(Path(path).parent)  # left by an interrupted run (issue 17)
     return steps
 
 

@@ -27,9 +27,40 @@ def atomic_path(path):
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
+        _fsync_folder(path.parent)
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _fsync_folder(folder: Path):
+    """Makes the rename durable (best effort: not every file system lets a folder be opened)."""
+    try:
+        fd = os.open(folder if str(folder) else ".", os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _writer_alive(name: str) -> bool:
+    """Whether the process whose pid ends a temporary file's name still runs (its file is then not stale)."""
+    pid = name.rsplit(TEMP_MARK, 1)[-1]
+    if not pid.isdigit():
+        return False
+    if int(pid) == os.getpid():
+        return True
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return int(pid) < 2**22  # a live process of another user (or a pid beyond any): keep it
+    return True
 
 
 def write_bytes(path, data: bytes):
@@ -60,13 +91,14 @@ def savefig(fig, path, **kwargs):
 
 
 def remove_stale_temps(folder) -> int:
-    """Removes temporary files left in `folder` by interrupted writers; returns how many."""
+    """Removes temporary files left in `folder` by interrupted writers (those whose process no longer runs: a
+    writer still at work in the same folder keeps its file); returns how many."""
     folder = Path(folder)
     if not folder.is_dir():
         return 0
     n = 0
     for p in folder.iterdir():
-        if p.name.startswith(".") and TEMP_MARK in p.name and p.is_file():
+        if p.name.startswith(".") and TEMP_MARK in p.name and p.is_file() and not _writer_alive(p.name):
             with contextlib.suppress(OSError):
                 p.unlink()
                 n += 1
