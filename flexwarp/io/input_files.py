@@ -38,14 +38,14 @@ def one_line(text: str) -> str:
 def max_input_bytes() -> int:
     raw = os.environ.get(MAX_INPUT_MB_ENV)
     if raw is None:
-        return int(DEFAULT_MAX_INPUT_MB * 2**20)
+        return round(DEFAULT_MAX_INPUT_MB * 2**20)
     try:
         mb = float(raw)
     except ValueError:
         mb = float("nan")
     if not (mb > 0 and mb < 2**40):
         raise InputError(f"{MAX_INPUT_MB_ENV}: expected a positive number of MiB, got {raw!r}")
-    return int(mb * 2**20)
+    return round(mb * 2**20)
 
 
 def read_input_bytes(path, what: str) -> bytes:
@@ -63,7 +63,7 @@ def read_input_bytes(path, what: str) -> bytes:
     if not stat.S_ISREG(st.st_mode):
         raise InputError(f"{what} {p!r} is not a regular file (a device, fifo or socket), expected a file")
     limit = max_input_bytes()
-    too_big = (f"{what} {p!r} is larger than {limit / 2**20:g} MiB; expected a smaller file (allow it with "
+    too_big = (f"{what} {p!r} is larger than {limit / 2**20:.3g} MiB; expected a smaller file (allow it with "
                f"{MAX_INPUT_MB_ENV}=<MiB>)")
     if st.st_size > limit:
         raise InputError(too_big)
