@@ -338,12 +338,17 @@ def _warm_up():
     from flexwarp.runtime import init_warp
 
     init_warp()
+    from flexwarp.cli import build_parser
     from flexwarp.io.scene_loader import load_scene
     from flexwarp.studies.sweep.config import SweepConfig
+    from flexwarp.studies.sweep.sampling import sample_values
+    from flexwarp.studies.sweep.specs import check_samples
 
+    build_parser()  # imports every command module: children import nothing
     for seed in SCENES:
         load_scene(seed)
-    SweepConfig.load(SWEEP)
+    cfg = SweepConfig.load(SWEEP)
+    check_samples(cfg, sample_values(cfg))
 
 
 def run_cases(count: int, jobs: int, timeout: float, mem_gb: float, seed: int, work: Path, keep: Path, log):

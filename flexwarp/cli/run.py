@@ -117,7 +117,7 @@ def _check_sizes(args, scene, device) -> str:
     counts = budget.Counts.of_builder(builder)
     records = steps // record.every + 2
     rec = budget.recording_bytes(batch, records, len(record.nodes)) + records * counts.n_node * 128
-    what = f"{args.scene} ({counts.text()})"
+    what = f"{'--batch ' + str(batch) + ': ' if args.batch else ''}{args.scene} ({counts.text()})"
     budget.check_model(counts, batch, device, what, extra={"recording": rec})
     total = sum(budget.model_bytes(counts, batch).values()) + rec
     return (f"{args.scene}: ok: {counts.text()}, {steps} steps of {dt:g} s, batch {batch}: about "

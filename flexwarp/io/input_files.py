@@ -178,7 +178,8 @@ def _key_before(text: str, line: int) -> str:
         m = _KEY_LINE.match(ln)
         if m:
             return f"{m.group(1).strip()}: "
-    return ""
+    head = lines[-1].split("=", 1)[0].strip() if lines else ""
+    return f"{head[:40]}...: " if len(head) > 40 else (f"{head}: " if head else "")
 
 
 def parse_toml(text: str, label: str, ctx=None, invalid: str = "invalid TOML") -> dict:
