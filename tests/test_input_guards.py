@@ -156,6 +156,15 @@ def test_urdf_and_scene_paths_are_regular_files_only(tmp_path):
             _refused(lambda path=path: SweepConfig.load(path), f"config file {path!r}", words)
 
 
+def test_a_checkpoint_to_resume_is_a_regular_file(tmp_path, capsys):
+    fifo = tmp_path / "ck.npz"
+    os.mkfifo(fifo)  # np.load would block on it
+    scene = EXAMPLES / "scenes" / "two_link.toml"
+    assert cli.main(["run", str(scene), "--resume", str(fifo)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--resume: checkpoint {str(fifo)!r} is not a regular file" in err[0], err
+
+
 def test_input_files_are_bounded_in_size_and_line_length(tmp_path, monkeypatch):
     sparse = tmp_path / "big.urdf"
     with open(sparse, "wb") as f:

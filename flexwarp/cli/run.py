@@ -54,8 +54,11 @@ def add_arguments(p):
 def _prepare(args):
     """Everything refused before the run starts: device, output paths (stale temporary files there removed)."""
     from flexwarp.io.atomic import check_writable, remove_stale_temps
+    from flexwarp.io.input_files import check_regular_file
     from flexwarp.io.run_files import read_checkpoint
 
+    if args.resume is not None:
+        check_regular_file(args.resume, "--resume: checkpoint")  # a fifo or device would block np.load
     device = args.device
     if device is None and args.resume is not None:
         device = str(read_checkpoint(args.resume)["device"])

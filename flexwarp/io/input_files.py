@@ -48,9 +48,9 @@ def max_input_bytes() -> int:
     return round(mb * 2**20)
 
 
-def read_input_bytes(path, what: str) -> bytes:
-    """The bytes of a regular input file of at most max_input_bytes(); `what` names it in messages ("scene file",
-    "URDF file")."""
+def check_regular_file(path, what: str) -> os.stat_result:
+    """The stat of an existing regular file; a missing path, a directory, a device, fifo or socket is an InputError
+    naming `what` (a file read by another reader, e.g. np.load of a checkpoint, checked first: a fifo would block)."""
     p = os.fspath(path)
     try:
         st = os.stat(p)
@@ -62,6 +62,14 @@ def read_input_bytes(path, what: str) -> bytes:
         raise InputError(f"{what} {p!r} is a directory, expected a file")
     if not stat.S_ISREG(st.st_mode):
         raise InputError(f"{what} {p!r} is not a regular file (a device, fifo or socket), expected a file")
+    return st
+
+
+def read_input_bytes(path, what: str) -> bytes:
+    """The bytes of a regular input file of at most max_input_bytes(); `what` names it in messages ("scene file",
+    "URDF file")."""
+    p = os.fspath(path)
+    st = check_regular_file(p, what)
     limit = max_input_bytes()
     too_big = (f"{what} {p!r} is larger than {limit / 2**20:.3g} MiB; expected a smaller file (allow it with "
                f"{MAX_INPUT_MB_ENV}=<MiB>)")
