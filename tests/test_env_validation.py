@@ -25,7 +25,7 @@ def _refused(fn, *words):
     return msg
 
 
-BAD_SEEDS = [2**64, -1, float("nan"), 1.5, 1.0, "1", [1], True, np.bool_(True), 1 + 0j]
+BAD_SEEDS = [2**64, -1, float("nan"), 1.5, 1.0, "1", [1], True, np.bool_(True), 1 + 0j, torch.ones(2, 2)]
 
 
 @pytest.mark.parametrize("seed", BAD_SEEDS, ids=[repr(s) for s in BAD_SEEDS])

@@ -14,10 +14,16 @@ import numpy as np
 import torch
 
 from flexwarp.errors import InputError
-from flexwarp.io.locate import show
+from flexwarp.io.input_files import one_line
+from flexwarp.io.locate import show as _show
 
 SEED_LIMIT = 2**64
 """Seeds are integers in [0, 2^64) (torch.Generator.manual_seed and NumPy's SeedSequence take them all)."""
+
+
+def show(value) -> str:
+    """A value for a message, on one line (the repr of a 2-D tensor or array has line breaks)."""
+    return one_line(_show(value))
 
 
 class EnvClosedError(RuntimeError):
