@@ -121,8 +121,11 @@ def _check_sizes(args, scene, device) -> str:
     records = steps // record.every + 2
     rec = budget.recording_bytes(batch, records, len(record.nodes)) + records * counts.n_node * 128
     what = f"{'--batch ' + str(batch) + ': ' if args.batch else ''}{args.scene} ({counts.text()})"
-    budget.check_model(counts, batch, device, what, extra={"recording": rec})
-    total = sum(budget.model_bytes(counts, batch).values()) + rec
+    budget.check_model(counts, batch, device, what)
+    parts = {**budget.model_bytes(counts, batch), "recording": rec}
+    budget.check_memory(parts, device, f"{args.scene}: record.every = {record.every}: the recording of {records} "
+                                       f"steps x {len(record.nodes)} frames x batch {batch} with the model")
+    total = sum(parts.values())
     return (f"{args.scene}: ok: {counts.text()}, {steps} steps of {dt:g} s, batch {batch}: about "
             f"{total / budget.GB:.3g} GB on {device}")
 
