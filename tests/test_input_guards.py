@@ -199,7 +199,8 @@ def test_long_unknown_keys_are_shown_cut(tmp_path):
 def test_sample_errors_of_a_sweep_are_one_line(tmp_path):
     text = SWEEP.replace("wall = 0.0015", "d_inner = 0.039").replace("samples = 64", "samples = 4")
     cfg = SweepConfig.load(_scene(tmp_path, text, "w.toml"))
-    _refused(lambda: check_samples(cfg, sample_values(cfg)), "sample(s) with d_inner >= d_outer")
+    _refused(lambda: check_samples(cfg, sample_values(cfg)), "w.toml: params: invalid samples",
+             "sample(s) with d_inner >= d_outer")
 
 
 def test_multi_line_reprs_become_one_line():

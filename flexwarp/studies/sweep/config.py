@@ -43,7 +43,9 @@ class SweepConfig:
         p = Path(path)
         text = read_input_text(p, "config file")
         data = parse_toml(text, str(p), lambda: Context(str(p), text), invalid="not valid TOML")
-        return read_config(Context(str(p), text), data)
+        cfg = read_config(Context(str(p), text), data)
+        cfg.source = str(p)  # named by the sample checks (not a field: the fingerprint is unchanged)
+        return cfg
 
     @staticmethod
     def from_dict(data: dict, label: str = "sweep config") -> "SweepConfig":

@@ -80,7 +80,8 @@ def check_samples(config: SweepConfig, values: np.ndarray):
                         f"(sample {i}: {shown})")
     if msgs:
         hint = " (sample `wall` instead of d_inner to keep tubes valid)" if any("d_inner" in m for m in msgs) else ""
-        raise InputError("invalid samples, fix the distributions" + hint + ": " + "; ".join(msgs))  # one line
+        where = f"{config.source}: params: " if getattr(config, "source", None) else ""  # the config file
+        raise InputError(where + "invalid samples, fix the distributions" + hint + ": " + "; ".join(msgs))  # one line
 
 
 def link_mass(config: SweepConfig, values) -> float:
