@@ -69,9 +69,10 @@ def test_optimiser_lowers_a_trajectory_cost_through_the_rollout(device):
 
 
 def test_env_differentiable_rollout_of_torque_actions(device):
-    """TwoLinkEnv: step() accepts actions that require grad; differentiable_rollout's gradient w.r.t. the actions
-    matches central differences, and the env's state is untouched by it."""
-    env = TwoLinkEnv(2, model="FF", elements=1, control="torque", dt=0.01, substeps=2, device=device, seed=0)
+    """TwoLinkEnv(allow_grad=True): step() accepts actions that require grad; differentiable_rollout's gradient
+    w.r.t. the actions matches central differences, and the env's state is untouched by it."""
+    env = TwoLinkEnv(2, model="FF", elements=1, control="torque", dt=0.01, substeps=2, device=device, seed=0,
+                     allow_grad=True)
     env.reset(seed=0)
     a = torch.full((2, env.num_act), 0.3, dtype=torch.float64, requires_grad=True)
     env.step(a)  # accepted (not differentiated)
