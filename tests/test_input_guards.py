@@ -206,3 +206,11 @@ def test_sample_errors_of_a_sweep_are_one_line(tmp_path):
 def test_multi_line_reprs_become_one_line():
     assert one_line("got array([[0., 0.],\n       [0., 1.]])") == "got array([[0., 0.], [0., 1.]])"
     _refused(lambda: parse_toml("a = [\n1,\n", "x.toml"), "x.toml:", "invalid TOML")
+
+
+def test_run_scene_refuses_a_subnormal_dt_from_the_python_api():
+    """run_scene(dt=5e-324) names the step count instead of overflowing (issue 17 item 2)."""
+    from flexwarp.studies.scene_run import run_scene
+
+    with pytest.raises(InputError, match="steps"):
+        run_scene(str(Path(__file__).parent.parent / "examples" / "scenes" / "four_bar.toml"), dt=5e-324)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexwarp.errors import InputError
-from flexwarp.io import readers
+from flexwarp.io import budget, readers
 from flexwarp.io.run_files import read_checkpoint, scene_fingerprint, write_checkpoint, write_npz
 from flexwarp.io.scene_loader import load_scene
 from flexwarp.kernels.codes import status_text
@@ -259,7 +259,7 @@ def run_scene(scene, batch=1, device="cpu", dt=None, t_end=None, progress=False,
         batch = 1 if batch is None else batch
     if not (isinstance(batch, int) and not isinstance(batch, bool) and batch >= 1):
         raise InputError(f"--batch: expected an integer >= 1, got {batch!r}")
-    n_steps = int(round(spec.t_end / spec.dt))
+    n_steps = budget.check_steps(spec.t_end, spec.dt, "--dt/--t-end")
     _check_record_size(n_steps, rec_spec, batch, len(builder.node_pose))
     info = getattr(builder, "scene_info", None)
     name = getattr(info, "name", "scene")
