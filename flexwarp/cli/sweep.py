@@ -28,6 +28,9 @@ def add_arguments(p):
     p.add_argument("--device", default=None,
                    help="Warp device(s): 'cpu', 'cuda:0', or a comma list, one local worker each (default: every "
                         "CUDA device, else cpu); ray: one device or 'auto' (default: cuda:0 if the task has a GPU)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="local backend: worker processes, one core each (0: one per core; default 1: threads in "
+                        "this process, one per --device); worker i runs on the i-th --device, cyclically")
     p.add_argument("--retries", type=int, default=None,
                    help=f"re-runs of a chunk that raised; default: the config's retries, else {DEFAULT_RETRIES}")
     p.add_argument("--ray-address", default=None, help="Ray cluster address; default: start a local instance")
@@ -42,7 +45,7 @@ def run(args) -> int:
 
     res = run_sweep(args.config, args.out, resume=args.resume, backend=args.backend, chunk=args.chunk,
                     devices=args.device, quiet=args.quiet, retries=args.retries, report=not args.no_report,
-                    ray_address=args.ray_address, ray_num_gpus=args.ray_gpus)
+                    ray_address=args.ray_address, ray_num_gpus=args.ray_gpus, workers=args.workers)
     print(res.summary())
     if not args.no_report:
         print(f"report: {res.out_dir / 'report'}")
@@ -64,9 +67,10 @@ def run(args) -> int:
 def resume_command(args) -> str:
     """The exact command that continues this sweep."""
     cmd = ["flexwarp", "sweep", args.config, "--out", args.out, "--resume"]
-    for opt in ("backend", "chunk", "device", "retries", "ray_address", "ray_gpus"):
-        v = getattr(args, opt)
-        if v is not None and not (opt == "backend" and v == "local") and not (opt == "ray_gpus" and v == 0.0):
+    for opt in ("backend", "chunk", "device", "workers", "retries", "ray_address", "ray_gpus"):
+        v = getattr(args, opt, None)
+        if v is not None and not (opt == "backend" and v == "local") and not (opt == "ray_gpus" and v == 0.0) \
+                and not (opt == "workers" and v == 1):
             cmd += [f"--{opt.replace('_', '-')}", str(v)]
     cmd += [f"--{f.replace('_', '-')}" for f in ("no_report", "quiet") if getattr(args, f)]
     return shlex.join(cmd)

@@ -1,7 +1,8 @@
-"""Where the chunks of a sweep run, with retries: the local backend (one worker thread per Warp device) and the
-Ray backend (one task per chunk). Results do not depend on the backend, the devices or the chunk size.
+"""Where the chunks of a sweep run, with retries: the local backend (one worker thread per Warp device, or with
+workers > 1 one worker process per core, spawned, each with its own Warp runtime) and the Ray backend (one task per
+chunk). Results do not depend on the backend, the devices, the workers or the chunk size.
 
-Both report each chunk through ``emit(kind, chunk, rows, errors)`` ("ok" or "failed") in the calling thread; a
+All report each chunk through ``emit(kind, chunk, rows, errors)`` ("ok" or "failed") in the calling thread; a
 chunk that raises is retried up to `retries` times (locally possibly on another device), then reported failed.
 """
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import queue
+import signal
 import threading
 
 from flexwarp.errors import InputError
@@ -39,7 +41,7 @@ class SetupLock:
     process (a capture records every CPU launch of every thread), so each chunk's set-up, initialisation and first
     step (where GeneralizedAlpha captures its graphs) run exclusively; the later steps of all workers share it.
     Several CPU workers give no speed-up with the current solver (its many short launches hold the GIL): for CPU
-    parallelism use the Ray backend, whose tasks are processes."""
+    parallelism use worker processes (run_processes) or the Ray backend."""
 
     def __init__(self):
         self._c = threading.Condition()
@@ -204,3 +206,173 @@ def run_ray(job: Job, todo, retries, fault_hook, emit, address=None, device=None
     finally:
         if started:
             ray.shutdown()
+
+
+# ---------------------------------------------------------------------------------------------
+# Process backend: one worker process per core (spawn), each with its own Warp runtime and CPU device
+# ---------------------------------------------------------------------------------------------
+
+_ONE_THREAD = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def default_workers() -> int:
+    """Cores this process may use (sched_getaffinity where the OS has it)."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
+
+
+def _process_main(wid, job, device, cache_dir, tasks, results, go, fault_hook):
+    """Worker process: loads every module the run needs (one step of one sample; worker 0 first, so that a cold
+    kernel cache is compiled once, the others load it after `go`), then runs the chunks handed to it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the workers
+    import warp as wp
+
+    from flexwarp.runtime import init_warp
+
+    if cache_dir:
+        wp.config.kernel_cache_dir = cache_dir
+    init_warp()
+    if wid:
+        go.wait()
+    _warmup(job, [device])
+    results.put(("ready", wid, None, None, None))
+    while True:
+        task = tasks.get()
+        if task is None:
+            return
+        c, attempt = task
+        try:
+            rows = job.run(c, device, fault_hook, attempt)
+        except Exception as e:  # noqa: BLE001 - every chunk failure is retried and reported by the parent
+            results.put(("error", wid, c, attempt, f"{type(e).__name__}: {e}"))
+            continue
+        results.put(("ok", wid, c, attempt, rows))
+
+
+class _Pool:
+    """The parent's side of the worker processes: which chunk each one runs, restarts of crashed ones."""
+
+    def __init__(self, job, devices, workers, fault_hook):
+        import multiprocessing as mp
+
+        import warp as wp
+
+        self.ctx = mp.get_context("spawn")
+        self.job, self.devices, self.fault_hook = job, devices, fault_hook
+        self.cache_dir = wp.config.kernel_cache_dir
+        self.results = self.ctx.Queue()
+        self.go = self.ctx.Event()
+        self.procs, self.tasks, self.current, self.ready = {}, {}, {}, set()
+        for wid in range(workers):
+            self.start(wid)
+
+    def device(self, wid):
+        return self.devices[wid % len(self.devices)]
+
+    def start(self, wid):
+        import os
+
+        self.tasks[wid] = self.ctx.Queue()
+        self.current[wid] = None
+        self.ready.discard(wid)
+        saved = {k: os.environ.get(k) for k in _ONE_THREAD}
+        os.environ.update({k: "1" for k in _ONE_THREAD})  # one core per worker: no BLAS threads in the children
+        main = threading.current_thread() is threading.main_thread()
+        if main:  # the child starts with SIGINT ignored (inherited): Ctrl-C is the parent's to handle
+            old_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            p = self.ctx.Process(target=_process_main, name=f"flexwarp-sweep-{wid}", daemon=True,
+                                 args=(wid, self.job, self.device(wid), self.cache_dir, self.tasks[wid],
+                                       self.results, self.go, self.fault_hook))
+            p.start()
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, old_int)
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        self.procs[wid] = p
+
+    def dead(self) -> list:
+        """Workers that exited: (wid, the task they held or None, exit code)."""
+        return [(w, self.current[w], p.exitcode) for w, p in self.procs.items() if p.exitcode is not None]
+
+    def stop(self, graceful):
+        for w, p in self.procs.items():
+            if graceful and p.is_alive():
+                self.tasks[w].put(None)
+        for p in self.procs.values():
+            p.join(timeout=10 if graceful else 0.1)
+            if p.is_alive():
+                p.terminate()
+                p.join(timeout=5)
+        self.results.close()
+        for q in self.tasks.values():
+            q.close()
+
+
+def run_processes(job: Job, todo, devices, workers, retries, fault_hook, emit):
+    """`workers` processes (spawn context) pull chunks one at a time, as the local threads do; each has its own Warp
+    runtime (worker i on devices[i % len(devices)]). A chunk that raises, or whose worker dies, is retried up to
+    `retries` times (a dead worker is replaced), then reported failed. Chunks are emitted in this process, so the
+    chunk files are written here as before; an interrupt stops the workers and propagates."""
+    pending = [(c, 0, []) for c in todo]
+    pool = _Pool(job, devices, min(workers, len(todo)), fault_hook)
+    left = len(todo)
+
+    def hand_out(w):
+        if w in pool.ready and pool.current[w] is None and pending:
+            pool.current[w] = pending.pop(0)
+            pool.tasks[w].put(pool.current[w][:2])
+
+    def failed(task, err):
+        nonlocal left
+        c, attempt, errors = task
+        errors = errors + [f"attempt {attempt + 1} {err}"]
+        if attempt < retries:
+            pending.append((c, attempt + 1, errors))
+        else:
+            left -= 1
+            emit("failed", c, None, errors)
+
+    graceful = False
+    try:
+        while left:
+            try:
+                kind, w, c, attempt, payload = pool.results.get(timeout=0.2)
+            except queue.Empty:
+                kind = None
+            if kind is None:
+                for w, task, code in pool.dead():
+                    if w not in pool.ready:
+                        raise RuntimeError(f"sweep worker process {w} exited with code {code} before it started "
+                                           "(its error is above; a script that runs a sweep with workers needs "
+                                           "an `if __name__ == '__main__':` guard)")
+                    if task is not None:
+                        failed(task, f"on {pool.device(w)}: worker process exited with code {code}")
+                    pool.start(w)
+            elif kind == "ready":
+                pool.ready.add(w)
+                if w == 0:
+                    pool.go.set()
+            else:
+                task = pool.current[w]
+                if task is None or task[:2] != (c, attempt):
+                    continue  # a late message of a task already counted as lost
+                pool.current[w] = None
+                if kind == "ok":
+                    left -= 1
+                    emit("ok", c, payload, task[2])
+                else:
+                    failed(task, f"on {pool.device(w)} (worker process): {payload}")
+            for w in pool.procs:
+                hand_out(w)
+        graceful = True
+    finally:
+        pool.stop(graceful)

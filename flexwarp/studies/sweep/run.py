@@ -8,7 +8,15 @@ from pathlib import Path
 
 from flexwarp.errors import InputError
 from flexwarp.io.schema import check_option
-from flexwarp.studies.sweep.backends import default_devices, device_list, import_ray, run_local, run_ray
+from flexwarp.studies.sweep.backends import (
+    default_devices,
+    default_workers,
+    device_list,
+    import_ray,
+    run_local,
+    run_processes,
+    run_ray,
+)
 from flexwarp.studies.sweep.chunk import Job
 from flexwarp.studies.sweep.config import SweepConfig
 from flexwarp.studies.sweep.fields import DEFAULT_CHUNK, DEFAULT_RETRIES, TOP
@@ -63,9 +71,19 @@ class _Plan:
     chunk_arg: int | None
     retries: int
     devices: list | str | None
+    workers: int = 1
 
 
-def _plan(config, backend, chunk, retries, devices) -> _Plan:
+def _check_workers(workers, backend) -> int:
+    """--workers: an integer >= 0 (0: one per core), local backend only."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise InputError(f"--workers: expected an integer >= 0 (0: one per core), got {workers!r}")
+    if workers != 1 and backend != "local":
+        raise InputError(f"--workers {workers}: worker processes belong to the local backend (ray: --ray-address)")
+    return workers or default_workers()
+
+
+def _plan(config, backend, chunk, retries, devices, workers=1) -> _Plan:
     if isinstance(config, (str, Path)):
         config = SweepConfig.load(config)
     elif isinstance(config, dict):
@@ -75,6 +93,7 @@ def _plan(config, backend, chunk, retries, devices) -> _Plan:
     chunk_arg = chunk
     check_option(TOP["chunk"], chunk, "--chunk")
     check_option(TOP["retries"], retries, "--retries")
+    workers = _check_workers(workers, backend)
     chunk = chunk or config.chunk or DEFAULT_CHUNK
     if retries is None:
         retries = config.retries if config.retries is not None else DEFAULT_RETRIES
@@ -85,13 +104,15 @@ def _plan(config, backend, chunk, retries, devices) -> _Plan:
         devices = devices if isinstance(devices, str) or devices is None else ",".join(devices)
         if devices is not None and "," in devices:
             raise InputError("backend 'ray': give one --device for the tasks (or 'auto')")
-    return _Plan(config, chunk, chunk_arg, retries, devices)
+    return _Plan(config, chunk, chunk_arg, retries, devices, workers)
 
 
 def _run_chunks(plan, job, todo, backend, emit, fault_hook, ray_address, ray_num_gpus, ray_num_cpus):
     if not todo:
         return
-    if backend == "local":
+    if backend == "local" and plan.workers > 1:
+        run_processes(job, todo, plan.devices, plan.workers, plan.retries, fault_hook, emit)
+    elif backend == "local":
         run_local(job, todo, plan.devices, plan.retries, fault_hook, emit)
     else:
         gpus = ray_num_gpus if ray_num_gpus is not None else 0.0
@@ -100,19 +121,21 @@ def _run_chunks(plan, job, todo, backend, emit, fault_hook, ray_address, ray_num
 
 def run_sweep(config: SweepConfig | dict | str | Path, out_dir, resume=False, backend="local", chunk=None,
               devices=None, quiet=False, retries=None, report=True, ray_address=None, ray_num_gpus=None,
-              ray_num_cpus=None, on_chunk_done=None, fault_hook=None, log=None) -> SweepResult:
+              ray_num_cpus=None, on_chunk_done=None, fault_hook=None, log=None, workers=1) -> SweepResult:
     """Runs (or resumes) a sweep into out_dir (docs/sweep_format.md).
 
     Everything (config, options, devices, the output folder, every sample) is checked before anything runs.
     devices: local backend Warp devices (one worker each; default every CUDA device, else ["cpu"]); for Ray the
-      device inside each task ("auto": cuda:0 if the task got a GPU). on_chunk_done(chunk, rows): called after a
+      device inside each task ("auto": cuda:0 if the task got a GPU). workers: local worker processes (spawn; 1: the
+      threads above, in this process; 0: one per core), worker i on devices[i % len(devices)]; fault_hook must then
+      be picklable (a module-level function). on_chunk_done(chunk, rows): called after a
       chunk file is durably written (raising there aborts the sweep, as a kill would). fault_hook(chunk, attempt):
       called before each chunk attempt inside the worker (tests inject failures with it).
     An interrupt (KeyboardInterrupt) propagates after the workers stopped; finished chunk files are kept.
     """
     t0 = time.perf_counter()
     log = log or (lambda msg: print(msg, file=sys.stderr))
-    plan = _plan(config, backend, chunk, retries, devices)
+    plan = _plan(config, backend, chunk, retries, devices, workers)
     config, out = plan.config, Path(out_dir)
     chunk = check_output(out, config, resume, plan.chunk_arg, plan.chunk)
     job = Job(config, chunk)
