@@ -40,15 +40,15 @@ def arrays_bytes(*objs):
     return total
 
 
-def build(name, batch, device):
+def build(name, batch, device, inertia="lumped"):
     label = parse_label(name, "--models")
-    b, hd = two_link(model=label.kinds, elements=label.elements)
+    b, hd = two_link(model=label.kinds, elements=label.elements, inertia=inertia)
     model, state = b.finalize(batch=batch, device=device)
     return model, state, hd
 
 
-def run_case(name, dt, batch, steps, device, rho_inf):
-    model, state, hd = build(name, batch, device)
+def run_case(name, dt, batch, steps, device, rho_inf, inertia="lumped"):
+    model, state, hd = build(name, batch, device, inertia)
     sim = GeneralizedAlpha(model, SolverOptions(dt=dt, rho_inf=rho_inf))
     t0 = time.perf_counter()
     sim.initialize(state)
@@ -63,14 +63,14 @@ def run_case(name, dt, batch, steps, device, rho_inf):
     wall = time.perf_counter() - t0
     ok = int((state.status.numpy() == 0).sum())
     mem = arrays_bytes(model, state, sim.ws) / batch
-    return dict(model=name, elements=parse_label(name).elements, dt=dt, batch=batch, steps=steps, wall=wall,
-                warm=warm, rate=batch * steps / wall, us_step=wall / steps * 1e6,
+    return dict(model=name, inertia=inertia, elements=parse_label(name).elements, dt=dt, batch=batch, steps=steps,
+                wall=wall, warm=warm, rate=batch * steps / wall, us_step=wall / steps * 1e6,
                 iters=float(state.newton_iters.numpy().mean()), ok=ok, mem_kb=mem / 1024,
                 tip=tip_positions(state, hd), total_steps=steps + WARM_STEPS)
 
 
-def cpu_reference(name, dt, n_steps, rho_inf):
-    model, state, hd = build(name, 1, "cpu")
+def cpu_reference(name, dt, n_steps, rho_inf, inertia="lumped"):
+    model, state, hd = build(name, 1, "cpu", inertia)
     sim = GeneralizedAlpha(model, SolverOptions(dt=dt, rho_inf=rho_inf))
     sim.initialize(state)
     for _ in range(n_steps):
@@ -81,10 +81,15 @@ def cpu_reference(name, dt, n_steps, rho_inf):
 def header(a, devname):
     return (f"### bench_step: {devname}, commit {git_commit()}, warp {wp.__version__}, {time.strftime('%Y-%m-%d')}\n\n"
             f"two-link arm, models {a.models}, h {a.dt} s, batches {a.batches}, rho_inf {a.rho_inf}, {a.steps} timed "
-            f"steps after {WARM_STEPS} warm-up steps (first = compile/load + graph capture), float64.\n\n"
+            f"steps after {WARM_STEPS} warm-up steps (first = compile/load + graph capture), float64"
+            f"{inertia_note(a)}.\n\n"
             "| model | dt [s] | batch | instance-steps/s | us/step | warm-up [s] | Newton it | ok | "
             "mem/instance [KiB] | max |tip - CPU| [m] |\n"
             "|---|---|---|---|---|---|---|---|---|---|\n")
+
+
+def inertia_note(a):
+    return "" if a.inertia == "lumped" else f"; inertia {a.inertia} (the model column says which)"
 
 
 def parse_args(argv):
@@ -95,6 +100,7 @@ def parse_args(argv):
     p.add_argument("--batches", default="1,16,256,1024", help="comma-separated batch sizes")
     p.add_argument("--steps", type=int, default=20, help="timed steps per case")
     p.add_argument("--rho-inf", type=float, default=0.5, help="spectral radius at infinite frequency")
+    p.add_argument("--inertia", default="lumped", help="comma-separated: lumped, consistent")
     p.add_argument("--check", action="store_true", help="compare the tips with a CPU single-instance run")
     p.add_argument("--out", help="markdown table to write (default bench/out/bench_step_<device>.md)")
     p.add_argument("--time-budget", type=float, default=1e9, help="stop starting new cases after this many s")
@@ -118,27 +124,33 @@ def main(argv=None):
     print(head, end="", flush=True)
     lines, refs, start, results = [], {}, time.perf_counter(), []
     for name in a.models.split(","):
-        for dt in [float(x) for x in a.dt.split(",")]:
-            for batch in [int(x) for x in a.batches.split(",")]:
-                if time.perf_counter() - start > a.time_budget:
-                    break
-                r = run_case(name, dt, batch, a.steps, a.device, a.rho_inf)
-                err = "-"
-                if a.check:
-                    key = (name, dt)
-                    if key not in refs:
-                        refs[key] = cpu_reference(name, dt, r["total_steps"], a.rho_inf)
-                    err = f"{np.abs(r['tip'] - refs[key]).max():.1e}"
-                line = (f"| {name} | {dt:g} | {batch} | {r['rate']:.4g} | {r['us_step']:.1f} | {r['warm']:.2f} | "
-                        f"{r['iters']:.2f} | {r['ok']}/{batch} | {r['mem_kb']:.1f} | {err} |")
-                print(line, flush=True)
-                lines.append(line)
-                results.append(r)
+        for dt, inertia, batch in cases(a):
+            if time.perf_counter() - start > a.time_budget:
+                break
+            r = run_case(name, dt, batch, a.steps, a.device, a.rho_inf, inertia)
+            err = "-"
+            if a.check:
+                key = (name, dt, inertia)
+                if key not in refs:
+                    refs[key] = cpu_reference(name, dt, r["total_steps"], a.rho_inf, inertia)
+                err = f"{np.abs(r['tip'] - refs[key]).max():.1e}"
+            label = name if inertia == "lumped" else f"{name} c"
+            line = (f"| {label} | {dt:g} | {batch} | {r['rate']:.4g} | {r['us_step']:.1f} | {r['warm']:.2f} | "
+                    f"{r['iters']:.2f} | {r['ok']}/{batch} | {r['mem_kb']:.1f} | {err} |")
+            print(line, flush=True)
+            lines.append(line)
+            results.append(r)
     write_text(a.out, head + "\n".join(lines) + "\n")
     print(f"\ntable: {a.out}")
     if a.chart:
         growth_chart(results, a.chart, devname)
     return 0
+
+
+def cases(a):
+    """(dt, inertia, batch) of one model, in the order run."""
+    return [(float(dt), inertia, int(batch)) for dt in a.dt.split(",") for inertia in a.inertia.split(",")
+            for batch in a.batches.split(",")]
 
 
 def growth_chart(results, path, devname):

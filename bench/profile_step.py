@@ -56,13 +56,17 @@ def main(argv=None):
     p.add_argument("--batch", type=int, default=1024, help="instances")
     p.add_argument("--dt", type=float, default=1e-3, help="time step [s]")
     p.add_argument("--steps", type=int, default=3, help="profiled steps after the first")
+    p.add_argument("--inertia", default="lumped", choices=("lumped", "consistent"), help="beam inertia")
+    p.add_argument("--ncu-range", action="store_true",
+                   help="bracket the profiled steps with cuProfilerStart/Stop (for ncu --profile-from-start off)")
     p.add_argument("--out", help="markdown table to write (default bench/out/profile_step_<model>_<device>.md)")
     a = p.parse_args(argv)
     label = parse_label(a.model, "--model")
-    out = a.out or os.path.join(OUT_DIR, f"profile_step_{label}_{a.device.replace(':', '')}.md")
+    tag = f"{label}{'c' if a.inertia == 'consistent' else ''}_{a.device.replace(':', '')}"
+    out = a.out or os.path.join(OUT_DIR, f"profile_step_{tag}.md")
     check_writable(out, "--out")
     wp.init()
-    b, _ = two_link(model=label.kinds, elements=label.elements)
+    b, _ = two_link(model=label.kinds, elements=label.elements, inertia=a.inertia)
     model, state = b.finalize(batch=a.batch, device=a.device)
     sim = GeneralizedAlpha(model, SolverOptions(dt=a.dt, rho_inf=0.5, use_graphs=False))
     t0 = time.perf_counter()
@@ -70,12 +74,23 @@ def main(argv=None):
     sim.step(state)
     wp.synchronize_device(a.device)
     first = time.perf_counter() - t0
-    total, times, counts = profile(sim, state, a.steps, a.device)
+    if a.ncu_range:
+        import ctypes
+
+        cuda = ctypes.CDLL("libcuda.so.1")
+        with wp.ScopedDevice(a.device):
+            cuda.cuProfilerStart()
+            total, times, counts = profile(sim, state, a.steps, a.device)
+            cuda.cuProfilerStop()
+    else:
+        total, times, counts = profile(sim, state, a.steps, a.device)
     head = (f"### profile_step: {device_name(a.device)}, commit {git_commit()}, warp {wp.__version__}, "
             f"{time.strftime('%Y-%m-%d')}\n\n"
-            f"{label} batch {a.batch}, h = {a.dt:g} s, rho_inf 0.5, eager launches (no graphs), synchronised; "
+            f"{label} ({a.inertia} inertia) batch {a.batch}, h = {a.dt:g} s, rho_inf 0.5, eager launches (no graphs), "
+            "synchronised; "
             f"first step (compile/load) {first:.2f} s; {a.steps} profiled steps: "
-            f"{total / a.steps * 1e3:.2f} ms/step.\n\n"
+            f"{total / a.steps * 1e3:.2f} ms/step; Newton iterations/step "
+            f"{float(state.newton_iters.numpy().mean()):.2f} (last step).\n\n"
             "| kernel | ms/step | launches/step |\n|---|---|---|\n")
     lines = [f"| {k} | {v / a.steps * 1e3:.3f} | {counts[k] / a.steps:.1f} |"
              for k, v in sorted(times.items(), key=lambda kv: -kv[1])]
