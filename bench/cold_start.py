@@ -1,0 +1,90 @@
+"""Cold start of the main job: `flexwarp two-link --study` from an empty Warp kernel cache, with the load/compile
+time of every kernel module (Warp's own module-load report) and the warm rerun beside it.
+
+Runs the study twice in subprocesses with wp.config.kernel_cache_dir pointing to a fresh temporary folder: cold
+(every module compiled) and warm (every module loaded from that cache). Prints a markdown table headed by the
+machine, commit and load average and writes it to --out (default bench/out/cold_start.md).
+
+  python bench/cold_start.py
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+OUT = os.path.join(HERE, "out", "cold_start.md")
+# Warp: "Module flexwarp.kernels.nodes 1a2b3c4 load on device 'cpu' took 1234.56 ms  (compiled)"
+LINE = re.compile(r"Module (\S+) (\w+) load on device '([^']+)' took ([\d.]+) ms\s*\((\w+)\)")
+DRIVER = """
+import sys, time
+t0 = time.perf_counter()
+import warp as wp
+wp.config.kernel_cache_dir = sys.argv[1]
+wp.config.quiet = False
+import flexwarp.runtime
+wp.config.log_level = wp.LOG_INFO  # Warp's per-module "load ... took ... ms (compiled)" lines
+flexwarp.runtime.init_warp = lambda show_warnings=None: wp.init()  # keep Warp's module-load lines
+from flexwarp.cli import main
+code = main(sys.argv[2:])
+print(f"DRIVER wall {time.perf_counter() - t0:.3f}", flush=True)
+sys.exit(code)
+"""
+
+
+def run(cache, args):
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, "-c", DRIVER, cache, *args], capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if p.returncode not in (0, 3):
+        sys.exit(f"cold_start: the study failed ({p.returncode}):\n{p.stderr[-2000:]}")
+    mods = collections.OrderedDict()
+    for m in LINE.finditer(p.stdout + p.stderr):
+        name, _, dev, ms, how = m.groups()
+        d = mods.setdefault((name, dev), dict(ms=0.0, how=set(), n=0))
+        d["ms"] += float(ms)
+        d["how"].add(how)
+        d["n"] += 1
+    return wall, mods
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default=OUT)
+    p.add_argument("--study-args", default="--study --quiet", help="arguments of `flexwarp two-link`")
+    a = p.parse_args(argv)
+    from flexwarp.provenance import git_commit
+
+    load = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        args = ["two-link", *a.study_args.split(), "--out-dir", os.path.join(tmp, "res")]
+        cache = os.path.join(tmp, "kernels")
+        cold, mods = run(cache, args)
+        warm_args = ["two-link", *a.study_args.split(), "--out-dir", os.path.join(tmp, "res2")]
+        warm, wmods = run(cache, warm_args)
+    total = sum(d["ms"] for d in mods.values()) / 1e3
+    rows = [f"| {name} | {dev} | {d['ms'] / 1e3:.2f} | {'/'.join(sorted(d['how']))} | "
+            f"{wmods.get((name, dev), {}).get('ms', float('nan')) / 1e3:.3f} |"
+            for (name, dev), d in sorted(mods.items(), key=lambda kv: -kv[1]["ms"])]
+    text = (f"### cold_start: `flexwarp two-link {a.study_args}`, commit {git_commit()}, {os.cpu_count()} cores, "
+            f"1-min load {load:.2f}, {time.strftime('%Y-%m-%d %H:%M')}\n\n"
+            f"Cold (empty kernel cache): {cold:.1f} s wall, of which {total:.1f} s module compile+load "
+            f"({len(mods)} modules); warm (same cache): {warm:.1f} s wall, "
+            f"{sum(d['ms'] for d in wmods.values()) / 1e3:.2f} s module load.\n\n"
+            "| module | device | cold compile+load [s] | how | warm load [s] |\n|---|---|---|---|---|\n"
+            + "\n".join(rows) + "\n")
+    print(text)
+    os.makedirs(os.path.dirname(a.out), exist_ok=True)
+    with open(a.out, "w") as f:
+        f.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
