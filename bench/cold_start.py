@@ -32,15 +32,24 @@ import flexwarp.runtime
 wp.config.log_level = wp.LOG_INFO  # Warp's per-module "load ... took ... ms (compiled)" lines
 flexwarp.runtime.init_warp = lambda show_warnings=None: wp.init()  # keep Warp's module-load lines
 from flexwarp.cli import main
-code = main(sys.argv[2:])
+if int(sys.argv[2]) >= 0:  # compile every kernel module first, in that many threads (0: serially)
+    import importlib, pkgutil
+    import flexwarp.kernels
+    for m in pkgutil.iter_modules(flexwarp.kernels.__path__):
+        importlib.import_module("flexwarp.kernels." + m.name)
+    t1 = time.perf_counter()
+    wp.load_module("flexwarp.kernels", device="cpu", recursive=True, max_workers=int(sys.argv[2]))
+    print(f"DRIVER precompile {time.perf_counter() - t1:.3f}", flush=True)
+code = main(sys.argv[3:])
 print(f"DRIVER wall {time.perf_counter() - t0:.3f}", flush=True)
 sys.exit(code)
 """
 
 
-def run(cache, args):
+def run(cache, args, precompile=-1):
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-c", DRIVER, cache, *args], capture_output=True, text=True)
+    p = subprocess.run([sys.executable, "-c", DRIVER, cache, str(precompile), *args], capture_output=True,
+                       text=True)
     wall = time.perf_counter() - t0
     if p.returncode not in (0, 3):
         sys.exit(f"cold_start: the study failed ({p.returncode}):\n{p.stderr[-2000:]}")
@@ -51,13 +60,17 @@ def run(cache, args):
         d["ms"] += float(ms)
         d["how"].add(how)
         d["n"] += 1
-    return wall, mods
+    pre = re.search(r"DRIVER precompile ([\d.]+)", p.stdout)
+    return wall, mods, float(pre.group(1)) if pre else None
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default=OUT)
     p.add_argument("--study-args", default="--study --quiet", help="arguments of `flexwarp two-link`")
+    p.add_argument("--precompile", default="",
+                   help="comma list of thread counts: also cold runs that first compile every flexwarp kernel module "
+                        "with wp.load_module(recursive=True, max_workers=N) (Warp's parallel module build)")
     a = p.parse_args(argv)
     from flexwarp.provenance import git_commit
 
@@ -65,9 +78,14 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         args = ["two-link", *a.study_args.split(), "--out-dir", os.path.join(tmp, "res")]
         cache = os.path.join(tmp, "kernels")
-        cold, mods = run(cache, args)
+        cold, mods, _ = run(cache, args)
         warm_args = ["two-link", *a.study_args.split(), "--out-dir", os.path.join(tmp, "res2")]
-        warm, wmods = run(cache, warm_args)
+        warm, wmods, _ = run(cache, warm_args)
+        pre_lines = []
+        for n in [int(x) for x in a.precompile.split(",") if x.strip()]:
+            c2 = os.path.join(tmp, f"kernels{n}")
+            w, m, t = run(c2, ["two-link", *a.study_args.split(), "--out-dir", os.path.join(tmp, f"res{n}p")], n)
+            pre_lines.append(f"| precompile, {n} threads (0 = serial) | {w:.1f} | {t:.1f} | {len(m)} |")
     total = sum(d["ms"] for d in mods.values()) / 1e3
     rows = [f"| {name} | {dev} | {d['ms'] / 1e3:.2f} | {'/'.join(sorted(d['how']))} | "
             f"{wmods.get((name, dev), {}).get('ms', float('nan')) / 1e3:.3f} |"
@@ -79,6 +97,11 @@ def main(argv=None) -> int:
             f"{sum(d['ms'] for d in wmods.values()) / 1e3:.2f} s module load.\n\n"
             "| module | device | cold compile+load [s] | how | warm load [s] |\n|---|---|---|---|---|\n"
             + "\n".join(rows) + "\n")
+    if pre_lines:
+        text += ("\nCold runs that compile every kernel module first (Warp's parallel module build):\n\n"
+                 "| run | wall [s] | of which precompile [s] | modules |\n|---|---|---|---|\n"
+                 f"| plain (modules compiled on first use) | {cold:.1f} | - | {len(mods)} |\n"
+                 + "\n".join(pre_lines) + "\n")
     print(text)
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
     with open(a.out, "w") as f:
