@@ -164,6 +164,8 @@ def parse_args(argv):
     p.add_argument("--t-end", type=float, default=1.0, help="horizon T [s] (default 1)")
     p.add_argument("--device", default="cpu", help="Warp device (default cpu)")
     p.add_argument("--batch", type=int, default=1, help="instances per run (default 1)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes for the reference and its convergence runs when not cached (default 1)")
     p.add_argument("--reference", help="LABEL:DT[:INERTIA[:RHO]], default FF40:1e-4:consistent:0.5")
     p.add_argument("--cache", help="advise cache JSON (default ~/.cache/flexwarp/advise.json or $FLEXWARP_CACHE)")
     p.add_argument("--prefix", default=os.path.join(OUT, "work_precision"),
@@ -273,7 +275,7 @@ def main(argv=None):
     cache = Cache(a.cache)
     echo = lambda s: print(s, flush=True)  # noqa: E731
     start = time.perf_counter()
-    chk = check_reference(ref, a.t_end, cache, device=a.device, echo=echo)
+    chk = check_reference(ref, a.t_end, cache, device=a.device, echo=echo, workers=a.workers)
     ref_info = {k: v["errors"]["tip"] for k, v in chk.items()}
     print("reference self-convergence (tip):", {k: f"{v * 1e3:.3g} mm" for k, v in ref_info.items()}, flush=True)
     rows, skipped = measure_grid(grid(spec), ref, cache, a, start, echo)

@@ -118,3 +118,19 @@ def test_workers_option_errors(tiny, tmp_path, capsys):
     assert cli_main(["sweep", str(tiny), "--out", str(tmp_path / "c"), "--workers", "-2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--workers" in err[0]
+
+
+def test_advise_reference_checks_in_worker_processes_equal_serial(tmp_path):
+    """check_reference(workers=2) runs the reference and its two convergence runs at once in processes: the same
+    errors as the serial runs, and the reference trajectory it caches equals the serial one."""
+    from flexwarp.studies.advise import Cache, Candidate, check_reference
+    from flexwarp.studies.advise_runs import reference_trajectory
+
+    ref = Candidate("FF", 2, 0.01, 0.5, "lumped")
+    serial, par = Cache(str(tmp_path / "s" / "advise.json")), Cache(str(tmp_path / "p" / "advise.json"))
+    a = check_reference(ref, 0.2, serial, device="cpu")
+    b = check_reference(ref, 0.2, par, device="cpu", workers=2)
+    assert a == b and set(a) == {"time", "space"} and a["time"]["errors"]["tip"] > 0
+    ta, tb = reference_trajectory(ref, 0.2, serial), reference_trajectory(ref, 0.2, par)
+    assert (ta.tip == tb.tip).all() and (ta.t == tb.t).all()
+    assert all(e.get("concurrent_runs") == 3 for e in par.data["runs"].values())

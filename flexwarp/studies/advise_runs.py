@@ -281,12 +281,18 @@ def reference_trajectory(ref: Candidate, t_end: float, cache: Cache, device: str
     if echo:
         echo(f"reference {ref.describe()} over {t_end:g} s ...")
     tr = simulate(ref, t_end, device=device, every_step=True)
+    _save_reference(ref, t_end, cache, tr)
+    return tr
+
+
+def _save_reference(ref, t_end, cache, tr):
     if tr.status != 0:
         raise RuntimeError(f"reference {ref.describe()} failed at t = {tr.fail_time:g} s")
+    key = reference_key(ref, t_end)
+    path = cache.ref_path(key)
     os.makedirs(os.path.dirname(path), exist_ok=True)
     savez(path, key=key, t=tr.t, tip=tr.tip, elbow=tr.elbow, status=tr.status, fail_time=tr.fail_time,
           per_step_s=tr.per_step_s, newton_iters=tr.newton_iters, steps=tr.steps)
-    return tr
 
 
 def measure(c: Candidate, t_end: float, ref: Candidate, cache: Cache, device: str = "cpu", batch: int = 1,
@@ -298,13 +304,20 @@ def measure(c: Candidate, t_end: float, ref: Candidate, cache: Cache, device: st
         return cache.data["runs"][key]
     reft = reference_trajectory(ref, t_end, cache, device=device, echo=echo)
     tr = simulate(c, t_end, device=device, batch=batch, sample_dt=sample_dt)
+    return _store(c, tr, reft, t_end, rkey, cache, device, batch, sample_dt, echo, save)
+
+
+def _store(c, tr, reft, t_end, rkey, cache, device, batch, sample_dt, echo, save, concurrent=1) -> dict:
+    """The cache entry of candidate c from its trajectory; concurrent > 1: timed beside other runs."""
     err = errors_against(tr, reft)
     entry = dict(candidate=asdict(c), label=c.label, errors=err, status=tr.status,
                  fail_time=None if math.isnan(tr.fail_time) else tr.fail_time,
                  per_step_s=tr.per_step_s, cost_s=tr.per_step_s / c.dt, newton_iters=tr.newton_iters,
                  steps=tr.steps, t_end=t_end, reference=rkey, device=device, device_name=device_name(device),
                  batch=batch, sample_dt=sample_dt, commit=git_commit(), date=time.strftime("%Y-%m-%d %H:%M"))
-    cache.data["runs"][key] = entry
+    if concurrent > 1:
+        entry["concurrent_runs"] = concurrent  # its cost was timed while other runs shared the machine
+    cache.data["runs"][run_key(c, t_end, rkey, device, batch, sample_dt)] = entry
     if save:
         cache.save()
     if echo:
@@ -314,19 +327,57 @@ def measure(c: Candidate, t_end: float, ref: Candidate, cache: Cache, device: st
     return entry
 
 
-def check_reference(ref: Candidate, t_end: float, cache: Cache, device: str = "cpu", echo=None) -> dict:
+def _reference_checks(ref: Candidate) -> dict:
+    """The reference's own convergence runs: the same model at 2 h, and half the elements at h (not for RR)."""
+    out = {"time": Candidate(ref.model, ref.elements, 2 * ref.dt, ref.rho_inf, ref.inertia)}
+    if ref.model != "RR":
+        out["space"] = Candidate(ref.model, max(1, ref.elements // 2), ref.dt, ref.rho_inf, ref.inertia)
+    return out
+
+
+def _simulate_job(args):
+    """One simulate() call in a worker process (spawn): (candidate, t_end, device, every_step, sample_dt)."""
+    from flexwarp.runtime import init_warp
+
+    init_warp()
+    c, t_end, device, every_step, sample_dt = args
+    return simulate(c, t_end, device=device, every_step=every_step, sample_dt=sample_dt)
+
+
+def _parallel_reference(ref, checks, t_end, cache, device, workers, echo):
+    """The reference and its check runs at once in `workers` processes; stores the reference .npz and the entries."""
+    import concurrent.futures
+    import multiprocessing
+
+    jobs = [(ref, t_end, device, True, ref.dt)] + [(c, t_end, device, False, ref.dt) for c in checks.values()]
+    if echo:
+        echo(f"reference {ref.describe()} and its {len(checks)} convergence runs over {t_end:g} s in "
+             f"{min(workers, len(jobs))} worker processes ...")
+    with concurrent.futures.ProcessPoolExecutor(min(workers, len(jobs)),
+                                                mp_context=multiprocessing.get_context("spawn")) as pool:
+        trs = list(pool.map(_simulate_job, jobs))
+    _save_reference(ref, t_end, cache, trs[0])
+    rkey = reference_key(ref, t_end)
+    return {name: _store(c, tr, trs[0], t_end, rkey, cache, device, 1, ref.dt, echo, False, len(jobs))
+            for (name, c), tr in zip(checks.items(), trs[1:], strict=True)}
+
+
+def check_reference(ref: Candidate, t_end: float, cache: Cache, device: str = "cpu", echo=None,
+                    workers: int = 1) -> dict:
     """Own convergence of the reference: the same model at 2 h, and half the elements at h (errors of the reference
-    run against each, i.e. the difference between the two finest references in time and in space). Cached."""
+    run against each, i.e. the difference between the two finest references in time and in space). Cached.
+    workers > 1: the reference and the check runs that are not cached yet run at once in worker processes (spawn;
+    their errors are the same, their costs are marked concurrent_runs)."""
     key = reference_key(ref, t_end)
     if key in cache.data["reference_checks"]:
         return cache.data["reference_checks"][key]
-    out = {}
-    for name, c in (("time", Candidate(ref.model, ref.elements, 2 * ref.dt, ref.rho_inf, ref.inertia)),
-                    ("space", Candidate(ref.model, max(1, ref.elements // 2), ref.dt, ref.rho_inf, ref.inertia))):
-        if name == "space" and ref.model == "RR":
-            continue
-        e = measure(c, t_end, ref, cache, device=device, sample_dt=ref.dt, echo=echo)
-        out[name] = dict(candidate=c.describe(), errors=e["errors"])
+    checks = _reference_checks(ref)
+    if workers > 1 and not os.path.exists(cache.ref_path(key)):
+        entries = _parallel_reference(ref, checks, t_end, cache, device, workers, echo)
+    else:
+        entries = {name: measure(c, t_end, ref, cache, device=device, sample_dt=ref.dt, echo=echo)
+                   for name, c in checks.items()}
+    out = {name: dict(candidate=checks[name].describe(), errors=e["errors"]) for name, e in entries.items()}
     cache.data["reference_checks"][key] = out
     cache.save()
     return out
