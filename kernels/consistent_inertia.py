@@ -182,7 +182,6 @@ def consistent_inertia(d: vec6d, length: wp.float64, mcs: mat66d, va: vec6d, vb:
     f = int Q^T [M_cs (Q vdot + Qdot v) - hat(Q v)^T M_cs Q v] ds, M = int Q^T M_cs Q ds,
     C_T = df/d[v_A; v_B] at fixed d, vdot (exact: Qdot v is bilinear in (ddot, v)).
     """
-    eye = wp.identity(n=6, dtype=wp.float64)
     ti = lie.se3_tan_inv(d)
     hd = lie.hat(d)
     dv = vb - va
@@ -190,46 +189,44 @@ def consistent_inertia(d: vec6d, length: wp.float64, mcs: mat66d, va: vec6d, vb:
     dd = y + hd * va  # ddot = P(d) [v_A; v_B]
     dt_d, j_d = tan_dir(d, dd, y)
     g = dt_d * y
-    pa = hd - ti  # d(ddot)/dv_A = -T^-1(-d); d(ddot)/dv_B = d(y)/dv_B = T^-1(d) = -d(y)/dv_A
 
     fa = vec6d()
     fb = vec6d()
-    m_aa = mat66d()
     m_ab = mat66d()
     m_bb = mat66d()
-    c_aa = mat66d()
-    c_ab = mat66d()
+    c_a = mat66d()  # int Q_A^T r_A + int Q_B^T r_A = int r_A (Q_A + Q_B = I), likewise for b
+    c_b = mat66d()
     c_ba = mat66d()
     c_bb = mat66d()
     for k in range(5):
         sig = GAUSS_S[k]
         wl = GAUSS_W[k] * length
         tstar, qdv, dt_s, j_s = _section(sig, d, ti, y, dd, dt_d, g)
-        qa = eye - tstar
-        qat = wp.transpose(qa)
-        qbt = wp.transpose(tstar)
+        tt = wp.transpose(tstar)
         v = va + tstar * dv
         mv = mcs * v
         # section acceleration and gyroscopic term: hat(v)^T M v = check(M v) v
-        r = mcs * (qa * aa + tstar * ab + qdv) - lie.check(mv) * v
-        fa = fa + wl * (qat * r)
-        fb = fb + wl * (qbt * r)
-        mqa = mcs * qa
-        mqb = mcs * tstar
-        m_aa = m_aa + wl * (qat * mqa)
-        m_ab = m_ab + wl * (qat * mqb)
-        m_bb = m_bb + wl * (qbt * mqb)
-        # d(Qdot v)/dv = [d/d(ddot)] P + [d/dy] dy/dv
+        r = mcs * (aa + tstar * (ab - aa) + qdv) - lie.check(mv) * v
+        fb = fb + wl * (tt * r)
+        fa = fa + wl * r  # Q_A^T r = r - T*^T r; the T*^T r part is subtracted once below
+        # M: Q_A = I - T*, Q_B = T*: with MT = M_cs T*, m_bb = T*^T MT, m_ab = MT - m_bb, m_aa from the sums
+        mt = mcs * tstar
+        tmt = tt * mt
+        m_ab = m_ab + wl * (mt - tmt)
+        m_bb = m_bb + wl * tmt
+        # d(Qdot v)/dv = [d/d(ddot)] P + [d/dy] dy/dv: dq_B = (a1 + a2) T^-1, dq_A = a1 hat(d) - dq_B
         a1 = (sig * sig) * j_s - tstar * j_d
         a2 = (sig * sig) * dt_s - tstar * dt_d
-        dqa = a1 * pa - a2 * ti
-        dqb = (a1 + a2) * ti
+        mdqb = mcs * ((a1 + a2) * ti)
         gyr = wp.transpose(lie.hat(v)) * mcs + lie.check(mv)  # d/dv [hat(v)^T M v]
-        ra = mcs * dqa - gyr * qa
-        rb = mcs * dqb - gyr * tstar
-        c_aa = c_aa + wl * (qat * ra)
-        c_ab = c_ab + wl * (qat * rb)
-        c_ba = c_ba + wl * (qbt * ra)
-        c_bb = c_bb + wl * (qbt * rb)
-    # m_ba = m_ab^T (M_cs symmetric)
-    return fa, fb, m_aa, m_ab, wp.transpose(m_ab), m_bb, c_aa, c_ab, c_ba, c_bb
+        gt = gyr * tstar
+        ra = mcs * (a1 * hd) - mdqb - gyr + gt
+        rb = mdqb - gt
+        c_a = c_a + wl * ra
+        c_b = c_b + wl * rb
+        c_ba = c_ba + wl * (tt * ra)
+        c_bb = c_bb + wl * (tt * rb)
+    # int M_cs ds = L M_cs (weights sum to 1); m_aa = int (I - T*)^T M (I - T*) = L M - m_ab - m_ab^T - m_bb
+    m_aa = length * mcs - m_ab - wp.transpose(m_ab) - m_bb
+    # m_ba = m_ab^T (M_cs symmetric); Q_A^T = I - T*^T
+    return fa - fb, fb, m_aa, m_ab, wp.transpose(m_ab), m_bb, c_a - c_ba, c_b - c_bb, c_ba, c_bb
