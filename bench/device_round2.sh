@@ -14,13 +14,11 @@ log() { echo "=== $(date -u +%T) $*"; }
 if [ "$1" = A ]; then
   nvidia-smi -L; nproc; $py -c "import warp as wp; wp.init(); print(wp.get_device('cuda:0').name)"
   log sweep workers
-  $py bench/bench_sweep_workers.py --workers 1,2,4,8,16 --samples 256 --chunk 16 --model FF5 --dt 1e-3 \
+  $py bench/bench_sweep_workers.py --workers 1,2,4,16 --samples 256 --chunk 16 --model FF5 --dt 1e-3 \
       --t-end 1 --out "$OUT/sweep_workers_host.md"
   log consistent vs lumped, host CPU
-  $py bench/bench_step.py --device cpu --models FF5 --dt 1e-2 --inertia lumped,consistent --batches 1,64 \
-      --steps 40 --out "$OUT/inertia_cpu.md"
-  $py bench/bench_step.py --device cpu --models FF10 --dt 1e-3 --inertia lumped,consistent --batches 1,64 \
-      --steps 40 --out "$OUT/inertia_cpu10.md"
+  $py bench/inertia_cost.py --device cpu --cases FF5:1e-2,FF10:1e-3 --batches 1,64 --steps 30 \
+      --out "$OUT/inertia_cpu.md" | tail -9
   log consistent vs lumped, GPU
   $py bench/bench_step.py --device cuda:0 --models FF5 --dt 1e-2 --inertia lumped,consistent --batches 16384 \
       --steps 20 --check --out "$OUT/inertia_gpu.md"
@@ -32,8 +30,7 @@ if [ "$1" = A ]; then
         --out "$OUT/profile_$inn.md" | tail -3
   done
   cat "$OUT"/profile_*.md > "$OUT/profiles.md"; rm -f "$OUT"/profile_*.md
-  cat "$OUT"/inertia_cpu10.md >> "$OUT/inertia_cpu.md"; cat "$OUT"/inertia_gpu10.md >> "$OUT/inertia_gpu.md"
-  rm -f "$OUT"/inertia_cpu10.md "$OUT"/inertia_gpu10.md
+  cat "$OUT"/inertia_gpu10.md >> "$OUT/inertia_gpu.md"; rm -f "$OUT"/inertia_gpu10.md
 fi
 if [ "$1" = B ]; then
   log ncu
