@@ -32,24 +32,37 @@ import flexwarp.runtime
 wp.config.log_level = wp.LOG_INFO  # Warp's per-module "load ... took ... ms (compiled)" lines
 flexwarp.runtime.init_warp = lambda show_warnings=None: wp.init()  # keep Warp's module-load lines
 from flexwarp.cli import main
-if int(sys.argv[2]) >= 0:  # compile every kernel module first, in that many threads (0: serially)
-    import importlib, pkgutil
-    import flexwarp.kernels
-    for m in pkgutil.iter_modules(flexwarp.kernels.__path__):
-        importlib.import_module("flexwarp.kernels." + m.name)
+if sys.argv[2] != "-1":  # compile the kernel modules named in argv[3] first, in that many threads (0: serially)
+    import importlib
+    names = sys.argv[3].split(",")
+    for name in names:
+        importlib.import_module(name)
+    from warp._src.context import user_modules
     t1 = time.perf_counter()
-    wp.load_module("flexwarp.kernels", device="cpu", recursive=True, max_workers=int(sys.argv[2]))
+    if sys.argv[2].startswith("p"):  # one compiler process per module, N at a time, then load them here
+        import subprocess
+        code = ("import sys, warp as wp, importlib; wp.config.kernel_cache_dir = sys.argv[1]; wp.config.quiet = True; "
+                "importlib.import_module(sys.argv[2]); wp.load_module(sys.argv[2], device='cpu')")
+        todo, running = list(names), []
+        while todo or running:
+            while todo and len(running) < int(sys.argv[2][1:]):
+                running.append(subprocess.Popen([sys.executable, "-c", code, sys.argv[1], todo.pop(0)]))
+            running[0].wait()
+            running.pop(0)
+        wp.force_load(device="cpu", modules=[user_modules[n] for n in names], max_workers=0)
+    else:
+        wp.force_load(device="cpu", modules=[user_modules[n] for n in names], max_workers=int(sys.argv[2]))
     print(f"DRIVER precompile {time.perf_counter() - t1:.3f}", flush=True)
-code = main(sys.argv[3:])
+code = main(sys.argv[4:])
 print(f"DRIVER wall {time.perf_counter() - t0:.3f}", flush=True)
 sys.exit(code)
 """
 
 
-def run(cache, args, precompile=-1):
+def run(cache, args, precompile=-1, modules=()):
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-c", DRIVER, cache, str(precompile), *args], capture_output=True,
-                       text=True)
+    p = subprocess.run([sys.executable, "-c", DRIVER, cache, str(precompile), ",".join(modules) or "-", *args],
+                       capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if p.returncode not in (0, 3):
         sys.exit(f"cold_start: the study failed ({p.returncode}):\n{p.stderr[-2000:]}")
@@ -69,8 +82,8 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=OUT)
     p.add_argument("--study-args", default="--study --quiet", help="arguments of `flexwarp two-link`")
     p.add_argument("--precompile", default="",
-                   help="comma list of thread counts: also cold runs that first compile every flexwarp kernel module "
-                        "with wp.load_module(recursive=True, max_workers=N) (Warp's parallel module build)")
+                   help="comma list of thread counts (pN: N compiler processes): also cold runs that first compile "
+                        "the modules the plain cold run used (wp.force_load(max_workers=N))")
     a = p.parse_args(argv)
     from flexwarp.provenance import git_commit
 
@@ -82,10 +95,13 @@ def main(argv=None) -> int:
         warm_args = ["two-link", *a.study_args.split(), "--out-dir", os.path.join(tmp, "res2")]
         warm, wmods, _ = run(cache, warm_args)
         pre_lines = []
-        for n in [int(x) for x in a.precompile.split(",") if x.strip()]:
+        for n in [x.strip() for x in a.precompile.split(",") if x.strip()]:
             c2 = os.path.join(tmp, f"kernels{n}")
-            w, m, t = run(c2, ["two-link", *a.study_args.split(), "--out-dir", os.path.join(tmp, f"res{n}p")], n)
-            pre_lines.append(f"| precompile, {n} threads (0 = serial) | {w:.1f} | {t:.1f} | {len(m)} |")
+            w, m, t = run(c2, ["two-link", *a.study_args.split(), "--out-dir", os.path.join(tmp, f"res{n}p")], n,
+                          [name for name, dev in mods if dev == "cpu"])
+            how = f"{n[1:]} compiler processes" if n.startswith("p") else f"{n} threads (0 = serial)"
+            hows = "/".join(sorted({h for d in m.values() for h in d["how"]}))
+            pre_lines.append(f"| precompile, {how} | {w:.1f} | {t:.1f} | {len(m)} ({hows} in the main process) |")
     total = sum(d["ms"] for d in mods.values()) / 1e3
     rows = [f"| {name} | {dev} | {d['ms'] / 1e3:.2f} | {'/'.join(sorted(d['how']))} | "
             f"{wmods.get((name, dev), {}).get('ms', float('nan')) / 1e3:.3f} |"
@@ -98,7 +114,7 @@ def main(argv=None) -> int:
             "| module | device | cold compile+load [s] | how | warm load [s] |\n|---|---|---|---|---|\n"
             + "\n".join(rows) + "\n")
     if pre_lines:
-        text += ("\nCold runs that compile every kernel module first (Warp's parallel module build):\n\n"
+        text += ("\nCold runs that first compile the same modules in N threads (wp.force_load(max_workers=N)):\n\n"
                  "| run | wall [s] | of which precompile [s] | modules |\n|---|---|---|---|\n"
                  f"| plain (modules compiled on first use) | {cold:.1f} | - | {len(mods)} |\n"
                  + "\n".join(pre_lines) + "\n")

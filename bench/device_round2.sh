@@ -41,7 +41,7 @@ if [ "$1" = B ]; then
   $py bench/ncu_account.py --model RR --batch 65536 --dt 1e-3 --steps 1 --out /tmp/ncu_rr.md > /dev/null \
       && cat /tmp/ncu_rr.md >> "$OUT/ncu_account.md"
   log cold start on the host CPU
-  $py bench/cold_start.py --precompile 2,16 --out "$OUT/cold_start_host.md" | tail -4
+  $py bench/cold_start.py --precompile 0,2,8,p2,p8 --out "$OUT/cold_start_host.md" | tail -4
   log work precision
   FLEXWARP_CACHE=bench/out/wpcache $py bench/work_precision.py --quick --device cuda:0 --batch 16384 \
       --time-budget "${WP_BUDGET:-120}" --prefix "$OUT/work_precision_gpu"
