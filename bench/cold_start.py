@@ -60,10 +60,15 @@ sys.exit(code)
 
 
 def run(cache, args, precompile=-1, modules=()):
+    import resource
+
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     p = subprocess.run([sys.executable, "-c", DRIVER, cache, str(precompile), ",".join(modules) or "-", *args],
                        capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    run.cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)  # CPU seconds of the study process (+kids)
     if p.returncode not in (0, 3):
         sys.exit(f"cold_start: the study failed ({p.returncode}):\n{p.stderr[-2000:]}")
     mods = collections.OrderedDict()
@@ -92,8 +97,10 @@ def main(argv=None) -> int:
         args = ["two-link", *a.study_args.split(), "--out-dir", os.path.join(tmp, "res")]
         cache = os.path.join(tmp, "kernels")
         cold, mods, _ = run(cache, args)
+        cold_cpu = run.cpu
         warm_args = ["two-link", *a.study_args.split(), "--out-dir", os.path.join(tmp, "res2")]
         warm, wmods, _ = run(cache, warm_args)
+        warm_cpu = run.cpu
         pre_lines = []
         for n in [x.strip() for x in a.precompile.split(",") if x.strip()]:
             c2 = os.path.join(tmp, f"kernels{n}")
@@ -101,22 +108,24 @@ def main(argv=None) -> int:
                           [name for name, dev in mods if dev == "cpu"])
             how = f"{n[1:]} compiler processes" if n.startswith("p") else f"{n} threads (0 = serial)"
             hows = "/".join(sorted({h for d in m.values() for h in d["how"]}))
-            pre_lines.append(f"| precompile, {how} | {w:.1f} | {t:.1f} | {len(m)} ({hows} in the main process) |")
+            pre_lines.append(f"| precompile, {how} | {w:.1f} | {run.cpu:.1f} | {t:.1f} | {len(m)} ({hows} in the main "
+                             "process) |")
     total = sum(d["ms"] for d in mods.values()) / 1e3
     rows = [f"| {name} | {dev} | {d['ms'] / 1e3:.2f} | {'/'.join(sorted(d['how']))} | "
             f"{wmods.get((name, dev), {}).get('ms', float('nan')) / 1e3:.3f} |"
             for (name, dev), d in sorted(mods.items(), key=lambda kv: -kv[1]["ms"])]
     text = (f"### cold_start: `flexwarp two-link {a.study_args}`, commit {git_commit()}, {os.cpu_count()} cores, "
             f"1-min load {load:.2f}, {time.strftime('%Y-%m-%d %H:%M')}\n\n"
-            f"Cold (empty kernel cache): {cold:.1f} s wall, of which {total:.1f} s module compile+load "
-            f"({len(mods)} modules); warm (same cache): {warm:.1f} s wall, "
+            f"Cold (empty kernel cache): {cold:.1f} s wall ({cold_cpu:.1f} s CPU), of which {total:.1f} s module "
+            "compile+load "
+            f"({len(mods)} modules); warm (same cache): {warm:.1f} s wall ({warm_cpu:.1f} s CPU), "
             f"{sum(d['ms'] for d in wmods.values()) / 1e3:.2f} s module load.\n\n"
             "| module | device | cold compile+load [s] | how | warm load [s] |\n|---|---|---|---|---|\n"
             + "\n".join(rows) + "\n")
     if pre_lines:
         text += ("\nCold runs that first compile the same modules in N threads (wp.force_load(max_workers=N)):\n\n"
-                 "| run | wall [s] | of which precompile [s] | modules |\n|---|---|---|---|\n"
-                 f"| plain (modules compiled on first use) | {cold:.1f} | - | {len(mods)} |\n"
+                 "| run | wall [s] | CPU [s] | of which precompile [s] | modules |\n|---|---|---|---|---|\n"
+                 f"| plain (modules compiled on first use) | {cold:.1f} | {cold_cpu:.1f} | - | {len(mods)} |\n"
                  + "\n".join(pre_lines) + "\n")
     print(text)
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
