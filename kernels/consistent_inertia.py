@@ -137,18 +137,34 @@ def tan_dir_apply(
 
 @wp.func
 def tan_dir(x: vec6d, y: vec6d, z: vec6d):
-    """Returns DT(x)[y] (6x6, acting on z) and J(x, z) = d/dx [T(x) z] (6x6, acting on the direction)."""
+    """Returns DT(x)[y] (6x6, acting on z) and J(x, z) = d/dx [T(x) z] (6x6, acting on the direction).
+
+    Block form of tan_dir_apply (which is bilinear in y and z): DT(x)[y] = [[A, B], [0, A]] with A = T_UW+(y_W, W),
+    B = T_UW+(y_U, W) + D_W T_UW+(U, W)[y_W]; J(x, z) columns: [T_UW+(e, W) z_W; 0] along U and
+    [T_UW+(e, W) z_U + D_W T_UW+(U, W)[e] z_W; T_UW+(e, W) z_W] along W (18 3-vector applications, not 48)."""
     beta, b2, k3, k4, k5, k6 = tan_dir_coefs(x)
+    u = lie.lin(x)
+    w = lie.ang(x)
+    yu = lie.lin(y)
+    yw = lie.ang(y)
+    zu = lie.lin(z)
+    zw = lie.ang(z)
     m_dir = mat66d()
     m_jac = mat66d()
-    for k in range(6):
-        e = vec6d()
+    for k in range(3):
+        e = wp.vec3d()
         e[k] = lie.ONE
-        c1 = tan_dir_apply(x, y, e, beta, b2, k3, k4, k5, k6)
-        c2 = tan_dir_apply(x, e, z, beta, b2, k3, k4, k5, k6)
-        for i in range(6):
-            m_dir[i, k] = c1[i]
-            m_jac[i, k] = c2[i]
+        a = _tuw_apply(yw, w, e, beta, b2, k3, k4)
+        bc = _tuw_apply(yu, w, e, beta, b2, k3, k4) + _dtuw_apply(u, w, yw, e, b2, k3, k4, k5, k6)
+        t_zw = _tuw_apply(e, w, zw, beta, b2, k3, k4)
+        top = _tuw_apply(e, w, zu, beta, b2, k3, k4) + _dtuw_apply(u, w, e, zw, b2, k3, k4, k5, k6)
+        for i in range(3):
+            m_dir[i, k] = a[i]
+            m_dir[i, 3 + k] = bc[i]
+            m_dir[3 + i, 3 + k] = a[i]
+            m_jac[i, k] = t_zw[i]
+            m_jac[i, 3 + k] = top[i]
+            m_jac[3 + i, 3 + k] = t_zw[i]
     return m_dir, m_jac
 
 
