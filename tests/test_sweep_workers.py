@@ -1,6 +1,7 @@
 """The process backend of sweeps (`flexwarp sweep --workers N`): results byte-identical to the one-worker run,
 retries of a chunk that raised and of one whose worker process died, resume after a kill, Ctrl-C, option errors.
 Throughput: bench/bench_sweep_workers.py (never asserted here)."""
+import functools
 import os
 import signal
 import subprocess
@@ -34,13 +35,21 @@ payload = { dist = "choice", values = [0.0, 0.5, 1.0] }
 """
 
 
-def flaky(chunk, attempt):
-    """Runs in the worker processes (module-level, so that it pickles): chunk 1 raises on its first attempt, the
-    worker running chunk 2 dies on its first attempt."""
+def flaky(marker, chunk, attempt):
+    """Fault hook (module-level, so that it pickles into the worker processes): chunk 1 raises on its first
+    attempt; the first chunk a worker process gets kills that process (exit code 7); the in-process worker (worker
+    0) holds chunks >= 2 until that happened, so that a process takes a chunk."""
+    import multiprocessing
+
+    child = multiprocessing.parent_process() is not None
     if chunk == 1 and attempt == 0:
         raise RuntimeError("injected failure")
-    if chunk == 2 and attempt == 0:
+    if child and not os.path.exists(marker):
+        open(marker, "w").close()
         os._exit(7)
+    t0 = time.monotonic()
+    while not child and chunk >= 2 and not os.path.exists(marker) and time.monotonic() - t0 < 120:
+        time.sleep(0.01)
 
 
 class Killed(Exception):
@@ -63,11 +72,13 @@ def reference(tiny, tmp_path_factory):
 
 
 def test_workers_equal_one_worker_and_retry_raised_and_crashed_chunks(tiny, reference, tmp_path):
-    res = run_sweep(tiny, tmp_path / "w2", quiet=True, report=False, devices="cpu", workers=2, fault_hook=flaky)
-    assert res.ok and sorted(res.computed_chunks) == [0, 1, 2]
-    assert sorted(res.retried) == [1, 2]
+    marker = tmp_path / "crashed"
+    res = run_sweep(tiny, tmp_path / "w2", quiet=True, report=False, devices="cpu", workers=2,
+                    fault_hook=functools.partial(flaky, str(marker)))
+    assert res.ok and sorted(res.computed_chunks) == [0, 1, 2] and marker.exists()
     assert "injected failure" in res.retried[1][0]
-    assert "worker process exited with code 7" in res.retried[2][0]
+    crashed = [c for c, errs in res.retried.items() if any("worker process exited with code 7" in e for e in errs)]
+    assert len(crashed) == 1
     assert (tmp_path / "w2" / "results.csv").read_bytes() == reference
 
 

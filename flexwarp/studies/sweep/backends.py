@@ -226,8 +226,7 @@ def default_workers() -> int:
 
 
 def _process_main(wid, job, device, cache_dir, tasks, results, go, fault_hook):
-    """Worker process: loads every module the run needs (one step of one sample; worker 0 first, so that a cold
-    kernel cache is compiled once, the others load it after `go`), then runs the chunks handed to it."""
+    """Worker process: its own Warp runtime (same kernel cache), then _serve."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the workers
     import warp as wp
 
@@ -236,9 +235,17 @@ def _process_main(wid, job, device, cache_dir, tasks, results, go, fault_hook):
     if cache_dir:
         wp.config.kernel_cache_dir = cache_dir
     init_warp()
+    _serve(wid, job, device, tasks, results, go, fault_hook)
+
+
+def _serve(wid, job, device, tasks, results, go, fault_hook, stop=None):
+    """Loads every module the run needs (one step of one sample; worker 0 first, so that a cold kernel cache is
+    compiled once; the others load it after `go`), then runs the chunks handed to it until it gets None."""
     if wid:
         go.wait()
     _warmup(job, [device])
+    if not wid:
+        go.set()
     results.put(("ready", wid, None, None, None))
     while True:
         task = tasks.get()
@@ -246,7 +253,9 @@ def _process_main(wid, job, device, cache_dir, tasks, results, go, fault_hook):
             return
         c, attempt = task
         try:
-            rows = job.run(c, device, fault_hook, attempt)
+            rows = job.run(c, device, fault_hook, attempt, stop=stop)
+        except ChunkCancelled:
+            return
         except Exception as e:  # noqa: BLE001 - every chunk failure is retried and reported by the parent
             results.put(("error", wid, c, attempt, f"{type(e).__name__}: {e}"))
             continue
@@ -254,7 +263,8 @@ def _process_main(wid, job, device, cache_dir, tasks, results, go, fault_hook):
 
 
 class _Pool:
-    """The parent's side of the worker processes: which chunk each one runs, restarts of crashed ones."""
+    """The parent's side of the workers: worker 0 is a thread of this process (Warp is loaded here already), workers
+    1 .. n-1 are processes; which chunk each one runs, restarts of crashed processes."""
 
     def __init__(self, job, devices, workers, fault_hook):
         import multiprocessing as mp
@@ -266,9 +276,17 @@ class _Pool:
         self.cache_dir = wp.config.kernel_cache_dir
         self.results = self.ctx.Queue()
         self.go = self.ctx.Event()
-        self.procs, self.tasks, self.current, self.ready = {}, {}, {}, set()
-        for wid in range(workers):
+        self.stop_local = threading.Event()
+        self.procs, self.tasks, self.current, self.ready = {}, {0: queue.Queue()}, {0: None}, set()
+        for wid in range(1, workers):
             self.start(wid)
+        self.local = threading.Thread(target=_serve, name="flexwarp-sweep-0", daemon=True,
+                                      args=(0, job, self.device(0), self.tasks[0], self.results, self.go, fault_hook,
+                                            self.stop_local))
+        self.local.start()
+
+    def wids(self) -> list:
+        return [0, *self.procs]
 
     def device(self, wid):
         return self.devices[wid % len(self.devices)]
@@ -304,24 +322,28 @@ class _Pool:
         return [(w, self.current[w], p.exitcode) for w, p in self.procs.items() if p.exitcode is not None]
 
     def stop(self, graceful):
-        for w, p in self.procs.items():
-            if graceful and p.is_alive():
-                self.tasks[w].put(None)
+        if not graceful:
+            self.stop_local.set()
+        for q in self.tasks.values():
+            q.put(None)
+        self.local.join()
         for p in self.procs.values():
             p.join(timeout=10 if graceful else 0.1)
             if p.is_alive():
                 p.terminate()
                 p.join(timeout=5)
         self.results.close()
-        for q in self.tasks.values():
-            q.close()
+        for w, q in self.tasks.items():
+            if w:
+                q.close()
 
 
 def run_processes(job: Job, todo, devices, workers, retries, fault_hook, emit):
-    """`workers` processes (spawn context) pull chunks one at a time, as the local threads do; each has its own Warp
-    runtime (worker i on devices[i % len(devices)]). A chunk that raises, or whose worker dies, is retried up to
-    `retries` times (a dead worker is replaced), then reported failed. Chunks are emitted in this process, so the
-    chunk files are written here as before; an interrupt stops the workers and propagates."""
+    """`workers` workers pull chunks one at a time, as the local threads do: a thread of this process and
+    workers - 1 processes (spawn context), each with its own Warp runtime (worker i on devices[i % len(devices)]).
+    A chunk that raises, or whose worker process dies, is retried up to `retries` times (a dead process is
+    replaced), then reported failed. Chunks are emitted in this process, so the chunk files are written here as
+    before; an interrupt stops the workers and propagates."""
     pending = [(c, 0, []) for c in todo]
     pool = _Pool(job, devices, min(workers, len(todo)), fault_hook)
     left = len(todo)
@@ -359,8 +381,6 @@ def run_processes(job: Job, todo, devices, workers, retries, fault_hook, emit):
                     pool.start(w)
             elif kind == "ready":
                 pool.ready.add(w)
-                if w == 0:
-                    pool.go.set()
             else:
                 task = pool.current[w]
                 if task is None or task[:2] != (c, attempt):
@@ -371,7 +391,7 @@ def run_processes(job: Job, todo, devices, workers, retries, fault_hook, emit):
                     emit("ok", c, payload, task[2])
                 else:
                     failed(task, f"on {pool.device(w)} (worker process): {payload}")
-            for w in pool.procs:
+            for w in pool.wids():
                 hand_out(w)
         graceful = True
     finally:
