@@ -29,8 +29,9 @@ def add_arguments(p):
                    help="Warp device(s): 'cpu', 'cuda:0', or a comma list, one local worker each (default: every "
                         "CUDA device, else cpu); ray: one device or 'auto' (default: cuda:0 if the task has a GPU)")
     p.add_argument("--workers", type=int, default=1,
-                   help="local backend: worker processes, one core each (0: one per core; default 1: threads in "
-                        "this process, one per --device); worker i runs on the i-th --device, cyclically")
+                   help="local backend: N workers, one core each (this process and N-1 worker processes; 0: one "
+                        "per core; default 1: threads in this process, one per --device); worker i runs on the i-th "
+                        "--device, cyclically")
     p.add_argument("--retries", type=int, default=None,
                    help=f"re-runs of a chunk that raised; default: the config's retries, else {DEFAULT_RETRIES}")
     p.add_argument("--ray-address", default=None, help="Ray cluster address; default: start a local instance")

@@ -126,10 +126,11 @@ def run_sweep(config: SweepConfig | dict | str | Path, out_dir, resume=False, ba
 
     Everything (config, options, devices, the output folder, every sample) is checked before anything runs.
     devices: local backend Warp devices (one worker each; default every CUDA device, else ["cpu"]); for Ray the
-      device inside each task ("auto": cuda:0 if the task got a GPU). workers: local worker processes (spawn; 1: the
-      threads above, in this process; 0: one per core), worker i on devices[i % len(devices)]; fault_hook must then
-      be picklable (a module-level function). on_chunk_done(chunk, rows): called after a
-      chunk file is durably written (raising there aborts the sweep, as a kill would). fault_hook(chunk, attempt):
+      device inside each task ("auto": cuda:0 if the task got a GPU). workers: N > 1 local workers, one core each (a
+      thread of this process and N - 1 spawned processes; 1: the threads above; 0: one per core), worker i on
+      devices[i % len(devices)]; fault_hook must then be picklable (a module-level function).
+      on_chunk_done(chunk, rows): called after a chunk file is durably written (raising there aborts the sweep, as
+      a kill would). fault_hook(chunk, attempt):
       called before each chunk attempt inside the worker (tests inject failures with it).
     An interrupt (KeyboardInterrupt) propagates after the workers stopped; finished chunk files are kept.
     """
