@@ -53,6 +53,7 @@ class Model:
       rest_start: first rest-strain map of each element, (ne + 1,) int ((1,) without rest-strain inputs).
       rest_input, rest_comp: input column (of State.strain_input) and strain component (0..5, flexwarp.actuation.
         STRAIN_COMPONENTS) of each map, (max(nmap, 1),) int.
+      contact: obstacles and contact pairs (flexwarp.contact.ContactModel; its arrays documented there), or None.
       n_moment_input: follower-moment inputs nm; n_moment_elem: elements carrying them nme.
       moment_elem: those elements, (max(nme, 1),) int; moment_start: their first map, (nme + 1,) int.
       moment_input, moment_comp: input column (of State.moment_input) and moment component (0..2) of each map,
@@ -97,6 +98,7 @@ class Model:
     rest_start: wp.array | None = None
     rest_input: wp.array | None = None
     rest_comp: wp.array | None = None
+    contact: object = None  # flexwarp.contact.ContactModel, or None without contact pairs (issue 13)
     n_moment_input: int = 0
     n_moment_elem: int = 0
     moment_elem: wp.array | None = None

@@ -12,6 +12,7 @@ from it) in docs/scene_format.md; in short::
     [[joint]]    name, type, parent ("ground" or a node), child, position, axis, pitch, damping, q_init,
                  qdot_init, drive = {type = ..., ...}
     [[load]]     at, force, moment
+    [ground] / [[obstacle]] / [[contact]]   contact with the world (flexwarp.io.contact_tables)
     [[tendon]]   name, beam, offset | offsets | helix = {radius, turns, phase}, end, tension
     [[rest_strain]], [[follower_moment]]  name, beam, components, elements, per_element, initial
     [initial]    omega, point, [[initial.velocity]] at, linear, angular
@@ -33,7 +34,7 @@ from pathlib import Path
 
 from flexwarp.builder import SceneBuilder
 from flexwarp.errors import InputError
-from flexwarp.io import actuation_tables, readers, scene_tables
+from flexwarp.io import actuation_tables, contact_tables, readers, scene_tables
 from flexwarp.io.locate import Context, Where
 from flexwarp.io.mechanism_checks import check_attached, check_constraints, check_grounded
 from flexwarp.io.scene_schema import SCENE, TOP_KEYS
@@ -114,6 +115,7 @@ def load_scene(path_or_text, base_dir=None, check=True):
     scene_tables.read_masses(sc)
     scene_tables.read_joints(sc)
     scene_tables.read_loads(sc)
+    contact_tables.read_contacts(sc)  # contact with the world (issue 13)
     actuation_tables.read_tendons(sc)  # [[tendon]], [[rest_strain]] (issue 13)
     actuation_tables.read_rest_strains(sc)
     actuation_tables.read_follower_moments(sc)
