@@ -4,7 +4,8 @@ The horizon's joint forces U (P, Hc, 2), each held for `hold` controller steps, 
 normalised gradient descent per control step, warm-started from the previous step's sequence shifted by one
 interval. J(U) is the stage cost of flexwarp.control.costs (NumPy, with dJ/dy) plus the effort term; dJ/dU sums
 the adjoint's dJ/du over each interval. Step rule per plant: U <- clip(U - alpha u_limit g / max|g|); a step that
-raised J is undone and alpha halved, one that lowered it grows alpha by 1.5 (no extra forward runs: the next
+raised J is undone and alpha halved, one that lowered it grows alpha by 1.5 up to its initial value (no extra
+forward runs: the next
 gradient evaluation scores the step). The same optimiser over the whole task, from the start, gives the open-loop
 optimised trajectory (`optimise_open_loop`).
 """
@@ -32,6 +33,7 @@ class AdjointOptimiser:
                                                     JointCoord((0, 1)), Velocity((6 * tip, 6 * tip + 1, 6 * tip + 2))],
                           forces="all", targets=None, tendons=None, strains=None)
         self.alpha = np.full(arm.batch, float(alpha))
+        self.alpha_max = float(alpha)
         self.evaluations = 0
 
     def value_grad(self, state, u, targets):
@@ -44,8 +46,10 @@ class AdjointOptimiser:
         except RuntimeError:  # a rollout step failed: treat as an infinitely bad sequence
             return np.full(u.shape[0], np.inf), np.zeros_like(u)
         self.evaluations += 1
-        j = j + h * self.w.effort * (us**2).sum(axis=(1, 2))
-        gu = gu + 2 * h * self.w.effort * us
+        wt = np.full(us.shape[1], h)
+        wt[-1] += self.w.terminal  # as the stage cost: the horizon's last step weighs h + terminal
+        j = j + self.w.effort * (wt[None, :, None] * us**2).sum(axis=(1, 2))
+        gu = gu + 2 * self.w.effort * wt[None, :, None] * us
         return j, gu.reshape(u.shape[0], u.shape[1], self.hold, 2).sum(axis=2)
 
     def descend(self, state, u, targets, iters: int):
@@ -58,7 +62,7 @@ class AdjointOptimiser:
             j, g = self.value_grad(state, cur, targets)
             better = j < best_j
             if it > 0:
-                self.alpha = np.where(better, self.alpha * 1.5, self.alpha * 0.5)
+                self.alpha = np.clip(np.where(better, self.alpha * 1.5, self.alpha * 0.5), 1e-4, self.alpha_max)
             best_u[better], best_j[better], best_g[better] = cur[better], j[better], g[better]
             gmax = np.abs(best_g).max(axis=(1, 2), keepdims=True)
             step = self.alpha[:, None, None] * self.u_limit * best_g / np.where(gmax > 0, gmax, 1.0)

@@ -41,8 +41,8 @@ class StudyConfig:
     sigma: tuple = (0.15, 0.15)  # [rad] in mode "target", [N m] in mode "force"
     u_limit: tuple = (40.0, 20.0)
     temperature: float = 0.1
-    grad_iters: int = 2
-    open_loop_iters: int = 20
+    grad_iters: int = 1
+    open_loop_iters: int = 60
     kp: tuple = (60.0, 30.0)
     kd: tuple = (20.0, 8.0)
     methods: tuple = ("mppi", "mppi_exact", "adjoint_mpc", "pd", "open_loop")
