@@ -6,8 +6,8 @@ interval. J(U) is the stage cost of flexwarp.control.costs (NumPy, with dJ/dy) p
 the adjoint's dJ/du over each interval. Step rule per plant: U <- clip(U - alpha u_limit g / max|g|); a step that
 raised J is undone and alpha halved, one that lowered it grows alpha by 1.5 up to its initial value (no extra
 forward runs: the next
-gradient evaluation scores the step). The same optimiser over the whole task, from the start, gives the open-loop
-optimised trajectory (`optimise_open_loop`).
+gradient evaluation scores the step). The open-loop optimised trajectory (`optimise_open_loop`) minimises the
+same cost over the whole task from the start with Adam (per-element steps of at most lr u_limit).
 """
 from __future__ import annotations
 
@@ -70,6 +70,21 @@ class AdjointOptimiser:
         return cur, best_u, best_j
 
 
+    def adam(self, state, u, targets, iters: int, lr: float = 0.05, b1: float = 0.9, b2: float = 0.999):
+        """`iters` Adam steps (step lr u_limit per element at most) from U; returns (U_best, J_best) (P,)."""
+        best_u, best_j = u.copy(), np.full(u.shape[0], np.inf)
+        m, v, cur = np.zeros_like(u), np.zeros_like(u), u.copy()
+        for it in range(1, iters + 1):
+            j, g = self.value_grad(state, cur, targets)
+            better = j < best_j
+            best_u[better], best_j[better] = cur[better], j[better]
+            m = b1 * m + (1 - b1) * g
+            v = b2 * v + (1 - b2) * g**2
+            step = lr * self.u_limit * (m / (1 - b1**it)) / (np.sqrt(v / (1 - b2**it)) + 1e-300)
+            cur = np.clip(cur - step, -self.u_limit, self.u_limit)
+        return best_u, best_j
+
+
 class GradientMPC:
     """mpc = GradientMPC(plant, ctrl_config, horizon, hold, u_limit, weights, iters=2); u0 = mpc(targets)
 
@@ -101,8 +116,10 @@ class GradientMPC:
 def optimise_open_loop(plant: Arm, ctrl_cfg: ArmConfig, intervals: int, hold: int, u_limit, targets,
                        weights: CostWeights | None = None, iters: int = 20, alpha: float = 0.2):
     """Joint forces (P, intervals, 2) optimised on the controller's model over the whole task from the plants'
-    current state (targets (P, intervals hold, 3)); returns (U_best (P, intervals, 2), J_best (P,))."""
+    current state (targets (P, intervals hold, 3)); returns (U_best (P, intervals, 2), J_best (P,), the outputs
+    y (P, intervals hold, 8) of U_best on the controller's model: tip, joint angles, tip velocity)."""
     mpc = GradientMPC(plant, ctrl_cfg, intervals, hold, u_limit, weights, iters=1, alpha=alpha)
     mpc.replicate(plant.state, mpc.arm.state)
-    _, u, j = mpc.opt.descend(mpc.arm.state, mpc.u, np.asarray(targets), iters)
-    return u, j
+    u, j = mpc.opt.adam(mpc.arm.state, mpc.u, np.asarray(targets), iters)
+    y, _ = mpc.opt.ro.run(mpc.arm.state, np.repeat(u, hold, axis=1), record=False)
+    return u, j, y

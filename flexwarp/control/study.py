@@ -74,9 +74,11 @@ def _controller(name: str, plant: Arm, task: Task, cfg: StudyConfig):
     if name == "open_loop":
         n = int(round(task.duration / cfg.control_dt))
         tg = _targets(task, plant.batch, 0.0, n * cfg.hold, cfg.ctrl_h)
-        u, _ = optimise_open_loop(plant, cfg.ctrl_config(False), n, cfg.hold, cfg.u_limit, tg, w,
-                                  cfg.open_loop_iters)
-        return OpenLoopController(u)
+        u, _, y = optimise_open_loop(plant, cfg.ctrl_config(False), n, cfg.hold, cfg.u_limit, tg, w,
+                                     cfg.open_loop_iters)
+        ctl = OpenLoopController(u)
+        ctl.model_final_error = float(np.linalg.norm(y[:, -1, :2] - tg[:, -1, :2], axis=1).mean())
+        return ctl
     raise ValueError(name)
 
 
@@ -93,6 +95,8 @@ def run_study(task: Task, cfg: StudyConfig) -> dict:
         tr = run_closed_loop(plant, ctl, task, cfg.control_dt)
         sc = scores(tr, task, plant.l1, plant.l2)
         sc["setup_s"] = setup  # controller construction (the open-loop optimisation, compile on first use)
+        if hasattr(ctl, "model_final_error"):  # what the open-loop plan reaches on the model it was optimised on
+            sc["final_error_on_own_model_m"] = ctl.model_final_error
         out[name] = (tr, sc)
     return out
 
