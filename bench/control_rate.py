@@ -17,6 +17,7 @@ from pathlib import Path
 import torch
 
 from flexwarp.control import AdjointController, Arm, ArmConfig, CostWeights, MPPIController, StudyConfig, Task
+from flexwarp.control.study import torch_stream
 from flexwarp.io import atomic
 from flexwarp.provenance import device_name, git_commit
 from flexwarp.runtime import init_warp
@@ -72,6 +73,17 @@ def table(rows, device: str) -> str:
     return head + "\n".join(lines)
 
 
+def _bench_all(args, cfg) -> list:
+    rows = []
+    for p in args.plants:
+        rows.append(bench_one("mppi", p, args.rollouts, cfg, args.steps, args.device))
+        if p <= args.adjoint_max_plants:
+            rows.append(bench_one("adjoint_mpc", p, 1, cfg, args.steps, args.device))
+        print(table(rows[-2:] if p <= args.adjoint_max_plants else rows[-1:], args.device).split("\n\n")[1],
+              flush=True)
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--device", default="cpu")
@@ -83,13 +95,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     init_warp()
     cfg = StudyConfig(plant=ArmConfig(elements=10, h=1e-3), weights=CostWeights(), device=args.device)
-    rows = []
-    for p in args.plants:
-        rows.append(bench_one("mppi", p, args.rollouts, cfg, args.steps, args.device))
-        if p <= args.adjoint_max_plants:
-            rows.append(bench_one("adjoint_mpc", p, 1, cfg, args.steps, args.device))
-        print(table(rows[-2:] if p <= args.adjoint_max_plants else rows[-1:], args.device).split("\n\n")[1],
-              flush=True)
+    with torch_stream(args.device):
+        rows = _bench_all(args, cfg)
     text = table(rows, args.device)
     print(text)
     if args.out:

@@ -22,7 +22,7 @@ def quick_config(cfg: StudyConfig) -> StudyConfig:
     return cfg
 
 
-def main(name: str, task: Task, quick_duration: float, argv=None, doc: str = "") -> int:
+def main(name: str, task: Task, quick_duration: float, argv=None, doc: str = "", mppi_init: str = "hold") -> int:
     ap = argparse.ArgumentParser(description=doc.split("\n")[0])
     ap.add_argument("--out", default=f"{name}_out", help="output directory")
     ap.add_argument("--device", default="cpu", help="Warp device")
@@ -30,6 +30,9 @@ def main(name: str, task: Task, quick_duration: float, argv=None, doc: str = "")
     ap.add_argument("--rollouts", type=int, default=32, help="MPPI rollouts per plant")
     ap.add_argument("--methods", default="mppi,mppi_exact,adjoint_mpc,pd,open_loop",
                     help="comma-separated subset of mppi, mppi_exact, adjoint_mpc, pd, open_loop")
+    ap.add_argument("--mppi-init", choices=("hold", "ik"), default=mppi_init,
+                    help="MPPI nominal joint targets: start at the current angles, or follow the rigid inverse "
+                         "kinematics of the targets")
     ap.add_argument("--no-gif", action="store_true", help="skip the animation")
     ap.add_argument("--quick", action="store_true", help=f"toy size, {quick_duration} s of task (tests)")
     args = ap.parse_args(argv)
@@ -41,7 +44,8 @@ def main(name: str, task: Task, quick_duration: float, argv=None, doc: str = "")
         if args.plants < 1 or args.rollouts < 1:
             raise InputError("--plants and --rollouts must be >= 1")
         out = atomic.check_writable(Path(args.out) / "summary.json", "--out").parent
-        cfg = StudyConfig(plants=args.plants, rollouts=args.rollouts, methods=methods, device=args.device)
+        cfg = StudyConfig(plants=args.plants, rollouts=args.rollouts, methods=methods, device=args.device,
+                          mppi_init=args.mppi_init)
         if args.quick:
             cfg = quick_config(cfg)
             task.duration, task.window = quick_duration, min(task.window, quick_duration / 3)

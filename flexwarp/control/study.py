@@ -3,6 +3,7 @@ joint-space PD, and the open-loop trajectory optimised on the cheap model; the s
 """
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -82,8 +83,23 @@ def _controller(name: str, plant: Arm, task: Task, cfg: StudyConfig):
     raise ValueError(name)
 
 
+def torch_stream(device: str):
+    """On CUDA, Warp launches go to torch's current stream (the controllers mix torch ops and Warp launches on
+    the same arrays); on the CPU nothing."""
+    if str(device).startswith("cuda"):
+        import warp as wp
+
+        return wp.ScopedStream(wp.stream_from_torch(device))
+    return contextlib.nullcontext()
+
+
 def run_study(task: Task, cfg: StudyConfig) -> dict:
     """{method: (trace, scores)} for cfg.methods."""
+    with torch_stream(cfg.device):
+        return _run_study(task, cfg)
+
+
+def _run_study(task: Task, cfg: StudyConfig) -> dict:
     out = {}
     for name in cfg.methods:
         plant = Arm(cfg.plant, cfg.plants, cfg.device)
@@ -110,6 +126,7 @@ def summary(task: Task, cfg: StudyConfig, results: dict) -> dict:
 def score_table(results: dict) -> str:
     """Markdown table of the scores."""
     cols = [("tracking_rms_m", "tracking RMS [m]"), ("final_error_m", "final error [m]"),
+            ("error_last_window_m", "mean error last window [m]"),
             ("residual_vibration_m", "residual p-p [m]"), ("max_deflection_m", "max defl. [m]"),
             ("bound_violation_time_s", "over bound [s]"), ("control_steps_per_s", "ctrl steps/s"),
             ("rollouts_per_s", "rollouts/s"), ("real_time_factor", "RTF")]
