@@ -177,3 +177,22 @@ def test_example_cli_rejects_a_bad_method(tmp_path, capsys):
     assert main("x", Task(), 1.0, ["--methods", "mppi,nope", "--out", str(tmp_path / "o")]) == 2
     out = capsys.readouterr().out.strip()
     assert out.startswith("error: --methods") and "\n" not in out
+
+
+def test_soft_arm_rollouts_start_on_the_plant_and_mppi_clips_tensions(device):
+    from flexwarp.control.soft_arm_mpc import SoftArm, SoftConfig, SoftRollouts
+
+    plant = SoftArm(SoftConfig(elements=4, h=1e-2), 1, device)
+    plant.tension.copy_(torch.tensor([[50.0, 0.0, 0.0, 0.0]], dtype=torch.float64))
+    for _ in range(3):
+        plant.sim.step(plant.state)
+    ro = SoftRollouts(plant, SoftConfig(elements=2, h=1e-2), 3, t_max=100.0)
+    ro.replicate(plant.state, ro.arm.state)
+    np.testing.assert_array_equal(np.repeat(plant.state.pose.numpy()[:, [0, 2, 4]], 3, axis=0),
+                                  ro.arm.state.pose.numpy())
+    mp = MPPI(ro, 2, 2, 50.0, 100.0, u_min=0.0)
+    tg = torch.zeros((1, 4, 3), dtype=torch.float64, device=mp.u_nom.device)
+    u0 = mp(tg)
+    assert u0.shape == (1, 4) and torch.all((u0 >= 0) & (u0 <= 100.0))
+    with pytest.raises(InputError, match="multiple"):
+        SoftRollouts(plant, SoftConfig(elements=3), 2, t_max=100.0)

@@ -30,21 +30,26 @@ def mppi_update(u_nom: torch.Tensor, eps: torch.Tensor, cost: torch.Tensor, lam)
 class MPPI:
     """mppi = MPPI(rollouts, horizon, hold, sigma, u_limit, temperature=0.1, seed=0); u0 = mppi(targets)
 
-    horizon: intervals of `hold` controller steps; sigma, u_limit: (2,) [N m]; targets (P, horizon hold, 3)."""
+    horizon: intervals of `hold` controller steps; sigma, u_limit, u_min (default -u_limit): one per input of the
+    rollouts (rollouts.n_inputs, default 2); targets (P, horizon hold, 3)."""
 
     def __init__(self, rollouts: Rollouts, horizon: int, hold: int, sigma, u_limit, temperature: float = 0.1,
-                 seed: int = 0, u_init=None):
+                 seed: int = 0, u_init=None, u_min=None):
         if not (isinstance(horizon, int) and horizon >= 1 and isinstance(hold, int) and hold >= 1):
             raise InputError(f"horizon and hold must be integers >= 1, got {horizon!r}, {hold!r}")
         if not temperature > 0:
             raise InputError(f"temperature must be > 0, got {temperature!r}")
         self.ro, self.horizon, self.hold, self.temperature = rollouts, horizon, hold, float(temperature)
         dev = rollouts.cost_t.device
-        self.sigma = torch.as_tensor(sigma, dtype=torch.float64, device=dev).reshape(2)
-        self.u_limit = torch.as_tensor(u_limit, dtype=torch.float64, device=dev).reshape(2)
-        if torch.any(self.sigma < 0) or torch.any(self.u_limit <= 0):
-            raise InputError("sigma must be >= 0 and u_limit > 0")
-        self.u_nom = torch.zeros((rollouts.p, horizon, 2), dtype=torch.float64, device=dev)
+        self.m = m = getattr(rollouts, "n_inputs", 2)
+        self.sigma = torch.as_tensor(sigma, dtype=torch.float64, device=dev).reshape(-1).expand(m).clone()
+        self.u_limit = torch.as_tensor(u_limit, dtype=torch.float64, device=dev).reshape(-1).expand(m).clone()
+        self.u_min = -self.u_limit if u_min is None else (
+            torch.as_tensor(u_min, dtype=torch.float64, device=dev).reshape(-1).expand(m).clone())
+        if torch.any(self.sigma < 0) or torch.any(self.u_limit <= self.u_min):
+            raise InputError("sigma must be >= 0 and u_limit above the lower bound")
+        self.u_nom = torch.zeros((rollouts.p, horizon, m), dtype=torch.float64, device=dev)
+        self.u_nom[:] = torch.clamp(self.u_nom, self.u_min, self.u_limit)
         if u_init is not None:
             self.u_nom[:] = torch.as_tensor(u_init).to(self.u_nom)
         self.gen = torch.Generator(device=dev)
@@ -55,17 +60,17 @@ class MPPI:
         """First interval of the improved nominal (P, 2); u_tail (P, 2) (default: repeat the last interval) fills
         the interval that the shift opens."""
         p, k = self.ro.p, self.ro.k
-        eps = torch.randn((p, k, self.horizon, 2), generator=self.gen, dtype=torch.float64,
+        eps = torch.randn((p, k, self.horizon, self.m), generator=self.gen, dtype=torch.float64,
                           device=self.u_nom.device) * self.sigma
         eps[:, 0] = 0
-        u = torch.clamp(self.u_nom[:, None] + eps, -self.u_limit, self.u_limit)
+        u = torch.clamp(self.u_nom[:, None] + eps, self.u_min, self.u_limit)
         cost = self.ro.evaluate(u, targets, self.hold)
         eps = u - self.u_nom[:, None]  # the noise actually applied after clipping
         span = cost.mean(dim=1) - cost.min(dim=1).values
         lam = self.temperature * torch.clamp(span, min=1e-12)
-        self.u_nom = torch.clamp(mppi_update(self.u_nom, eps, cost, lam), -self.u_limit, self.u_limit)
+        self.u_nom = torch.clamp(mppi_update(self.u_nom, eps, cost, lam), self.u_min, self.u_limit)
         self.rollouts_done += p * k
         u0 = self.u_nom[:, 0].clone()
-        tail = self.u_nom[:, -1:] if u_tail is None else torch.as_tensor(u_tail).to(self.u_nom).reshape(-1, 1, 2)
+        tail = self.u_nom[:, -1:] if u_tail is None else torch.as_tensor(u_tail).to(self.u_nom).reshape(-1, 1, self.m)
         self.u_nom = torch.cat([self.u_nom[:, 1:], tail], dim=1)
         return u0
