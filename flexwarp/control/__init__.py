@@ -1,0 +1,1 @@
+"""Control with the simulator in the loop (issue 15)."""

@@ -1,0 +1,259 @@
+"""Vibration-free move of the seed arm (issue 15 item 2; docs/vibration_free_move.md).
+
+The FF arm of formulation Sec. 7 (both links flexible, gravity -z, vertical joint axes) turns joint 1 by 2 pi in
+the seed's move time T = 2 pi s, starting from its static equilibrium under gravity (solve_static, elbow held).
+Joint 1 is driven by kind "target" (the per-step position is the rollout's input, so the adjoint differentiates
+it; its torque is the drive multiplier, tau_1 = -lam[6 j1 + 5] as in studies/sweep). Two variants:
+
+  (a) "locked": joint 2 is a rigid joint (the scene API's fixed joint: no coordinate, no drive needed);
+  (b) "passive": joint 2 is a free revolute joint, as in the seed.
+
+Methods: the seed's q1 = t - sin t; ZV / ZVD input shapers from the first in-plane modes that flexwarp.modes
+computes at the final pose (the start pose: one full turn), convolved with a rest-to-rest base shortened by the
+shaper's duration (same total move time); and the move optimised by L-BFGS-B through the adjoint gradient
+(flexwarp.control.move_optimization: q1 = base + sum c_k sin^2(pi t/T) sin(k pi t/T), rate and acceleration
+limits as penalties). Everything is scored over the `post` seconds after the move.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexwarp.builder import Drive, SceneBuilder
+from flexwarp.control.move_optimization import MoveBasis, MoveLimits, optimize_move
+from flexwarp.control.shapers import shape, zv, zvd
+from flexwarp.derivatives import NodePoint, Rollout, Velocity, vjp
+from flexwarp.errors import InputError
+from flexwarp.scenes.two_link_arm import TwoLinkSpec
+from flexwarp.sections import Section
+from flexwarp.solver import SolverOptions, solve_static
+
+ELBOWS = ("locked", "passive")
+SETTLE_BAND = 1e-3  # [m]: "settled" = tip deflection within 1 mm of its rest value
+
+
+@dataclass
+class MoveSettings:
+    """Model and optimiser settings: elements per link, step [s], rho_inf, seconds scored after the move, basis
+    terms, L-BFGS-B iterations per variant, joint-1 limits [rad/s, rad/s^2] and the number of in-plane modes the
+    shapers cancel."""
+
+    elements: int = 4
+    dt: float = 1e-2
+    rho_inf: float = 0.9
+    post: float = 2.0
+    n_terms: int = 10
+    maxiter: int = 40
+    max_rate: float = 2.5
+    max_accel: float = 2.0
+    shaper_modes: int = 2
+    tip_weight: float = 1.0  # variant (b): weight of the tip's variance [1/s^2] against the elbow rate squared
+
+    def __post_init__(self):
+        if not (isinstance(self.elements, int) and self.elements >= 1):
+            raise InputError(f"elements must be an integer >= 1, got {self.elements!r}")
+        for name in ("dt", "post", "max_rate", "max_accel"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"{name} must be a finite number > 0, got {v!r}")
+
+
+SPEC = TwoLinkSpec()
+AMPLITUDE = SPEC.drive_amplitude  # one full turn [rad]
+MOVE_TIME = SPEC.drive_duration  # the seed's move time [s]
+
+
+class MoveArm:
+    """The arm of the module docstring for one elbow variant, batch instances, in static equilibrium."""
+
+    def __init__(self, elbow: str, settings: MoveSettings, batch: int = 1, device: str = "cpu"):
+        if elbow not in ELBOWS:
+            raise InputError(f"elbow must be one of {ELBOWS}, got {elbow!r}")
+        s = SPEC
+        sec = Section.tube(s.d_outer, s.d_inner, s.material.nu)
+        b = SceneBuilder(gravity=s.gravity, inertia=s.inertia)
+        l1 = b.add_beam((0, 0, 0), (s.length1, 0, 0), settings.elements, sec, s.material, name="link1")
+        l2 = b.add_beam((s.length1, 0, 0), (s.length1 + s.length2, 0, 0), settings.elements, sec, s.material,
+                        name="link2")
+        self.joint1 = b.add_joint("revolute", None, l1.first, position=(0, 0, 0), drive=Drive.target(0.0),
+                                  name="joint1")
+        kind = "rigid" if elbow == "locked" else "revolute"
+        self.joint2 = b.add_joint(kind, l1.last, l2.first, position=(s.length1, 0, 0), name="joint2")
+        self.elbow, self.settings, self.tip_node = elbow, settings, l2.last
+        self.model, self.state = b.finalize(batch=batch, device=device)
+        solve_static(self.model, self.state, load_steps=2, hold="passive")
+        self.options = SolverOptions(dt=settings.dt, rho_inf=settings.rho_inf, atol=1e-12, rtol=1e-12, max_iter=40)
+        outputs = [NodePoint(self.tip_node)]
+        if elbow == "passive":
+            outputs.append(Velocity(6 * self.model.n_node))  # the elbow's rate (the only passive coordinate)
+        self.rollout = Rollout(self.model, self.options, outputs, forces=None, targets="all")
+        self.tip0 = self.state.pose.numpy()[0, self.tip_node, :3, 3].copy()
+
+    @property
+    def times(self) -> np.ndarray:
+        """t_n after each step n = 1..N [s]: the move and the scored window."""
+        h = self.settings.dt
+        return h * np.arange(1, int(round((MOVE_TIME + self.settings.post) / h)) + 1)
+
+    def run(self, q1: np.ndarray):
+        """Rolls out joint-1 positions q1 (B, N) at self.times; returns (y (B, N, m), tape)."""
+        return self.rollout.run(self.state, np.asarray(q1, float)[:, :, None])
+
+    def series(self, q1: np.ndarray) -> dict:
+        """Time series of a run: t, q1, tip (B, N, 3), rigid tip, elbow angle and rate, joint-1 torque."""
+        y, tape = self.run(q1)
+        recs = tape.records
+        nn = self.model.n_node
+        ls = (SPEC.length1, SPEC.length2)
+        if self.elbow == "passive":
+            q2 = np.stack([r["q"][:, 0] for r in recs], axis=1)
+            rate = np.stack([r["v"][:, 6 * nn] for r in recs], axis=1)
+        else:
+            q2, rate = np.zeros_like(q1), np.zeros_like(q1)
+        rigid = np.zeros(q1.shape + (3,))
+        rigid[..., 0] = ls[0] * np.cos(q1) + ls[1] * np.cos(q1 + q2)
+        rigid[..., 1] = ls[0] * np.sin(q1) + ls[1] * np.sin(q1 + q2)
+        torque = -np.stack([r["lam"][:, 6 * self.joint1 + 5] for r in recs], axis=1)
+        nodes = np.stack([r["pose"][:, :, :3, 3] for r in recs], axis=1)
+        return dict(t=self.times, q1=q1, tip=y[..., :3], rigid=rigid, deflection=y[..., :3] - rigid, elbow=q2,
+                    elbow_rate=rate, torque=torque, nodes=nodes)
+
+
+def series_metrics(s: dict, i: int, elbow: str) -> dict:
+    """Scores of instance i over the window after the move (module docstring; docs/vibration_free_move.md)."""
+    post = s["t"] > MOVE_TIME + 1e-9
+    d = s["deflection"][i, post]
+    tip = s["tip"][i, post]
+    out = dict(residual_m=float(np.max(d.max(axis=0) - d.min(axis=0))),
+               tip_motion_m=float(np.max(tip.max(axis=0) - tip.min(axis=0))),
+               peak_torque_nm=float(np.abs(s["torque"][i]).max()),
+               peak_rate=float(np.abs(np.gradient(s["q1"][i], s["t"])).max()))
+    ref = d[-int(max(1, d.shape[0] // 4)):].mean(axis=0) if elbow == "passive" else s["rest_deflection"]
+    out["settle_time_s"] = settle_time(s["t"][post] - MOVE_TIME, np.linalg.norm(d - ref, axis=1))
+    if elbow == "passive":
+        r = s["elbow_rate"][i, post]
+        out.update(elbow_rate=float(np.sqrt(np.mean(r * r))), elbow_rate_max=float(np.abs(r).max()))
+    return out
+
+
+def settle_time(t, err, band=SETTLE_BAND):
+    """First time from which err stays within band until the end of the window; None if it is still outside the
+    band in the window's last 10 % (not settled within the window)."""
+    outside = np.nonzero(err > band)[0]
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] >= 0.9 * (err.size - 1):
+        return None
+    return float(t[outside[-1] + 1])
+
+
+def in_plane_modes(arm: MoveArm, count: int, min_hz: float = 0.5):
+    """Frequencies [Hz] of the first `count` flexible in-plane (xy) modes at the arm's static pose (flexwarp.modes;
+    the joint-1 drive held). In-plane: more node translation along y than along z; below min_hz: the passive
+    elbow's near-rigid swing, which no shaper of a 2 pi s move can cancel."""
+    from flexwarp.derivatives.modes import modes
+
+    md = modes(arm.model, arm.state, count=4 * count + 4)
+    shapes = md.node_shapes(arm.model.n_node)[0]  # (k, nn, 6)
+    freqs = []
+    for f, sh in zip(md.frequencies[0], shapes):
+        if np.isfinite(f) and f > min_hz and np.sum(sh[:, 1] ** 2 + sh[:, 5] ** 2) > np.sum(sh[:, 2] ** 2 +
+                                                                                            sh[:, 4] ** 2):
+            freqs.append(float(f))
+    return freqs[:count], md
+
+
+def shaped_profiles(freqs, t):
+    """q1 of the ZV and ZVD moves (same total time T): the rest-to-rest base of duration T - shaper duration
+    convolved with the shaper of every listed mode (multi-mode shaper = product of the single-mode ones)."""
+    out = {}
+    for name, design in (("zv", zv), ("zvd", zvd)):
+        sh = design(freqs[0])
+        for f in freqs[1:]:
+            sh = sh.then(design(f))
+        base = MoveBasis(AMPLITUDE, MOVE_TIME - sh.duration, 0)
+        out[name] = shape(lambda tau, b=base: b.base(tau)[0], sh, t)
+        out[name + "_shaper"] = sh
+    return out
+
+
+def move_objective(arm: MoveArm, basis: MoveBasis):
+    """objective(c) -> (J, dJ/dc) of the optimised move: mean over the scored window of |tip - tip_rest|^2 [m^2]
+    (locked) or of elbow_rate^2 + tip_weight |tip - mean tip|^2 (passive); the gradient by one adjoint pass."""
+    t = arm.times
+    post = t > MOVE_TIME + 1e-9
+    npost = int(post.sum())
+    fq = basis.functions(t)[0]  # dq1_n / dc, (N, n_terms)
+    w = arm.settings.tip_weight
+
+    def objective(c):
+        q1 = basis.evaluate(c, t)[0][None, :]
+        y, tape = arm.run(q1)
+        gy = np.zeros_like(y)
+        if arm.elbow == "locked":
+            d = y[0, post, :3] - arm.tip0
+            j = np.sum(d * d) / npost
+            gy[0, post, :3] = 2 * d / npost
+        else:
+            d = y[0, post, :3] - y[0, post, :3].mean(axis=0)  # the mean's gradient terms sum to zero
+            r = y[0, post, 3]
+            j = (np.sum(r * r) + w * np.sum(d * d)) / npost
+            gy[0, post, :3] = 2 * w * d / npost
+            gy[0, post, 3] = 2 * r / npost
+        du, _, _ = vjp(arm.rollout, tape, gy)
+        return float(j), fq.T @ du[0, :, 0]
+
+    return objective
+
+
+def optimize_variant(elbow: str, settings: MoveSettings, device="cpu"):
+    """Optimised q1 coefficients of one variant: (basis, OptimizationResult, limits)."""
+    arm = MoveArm(elbow, settings, 1, device)
+    basis = MoveBasis(AMPLITUDE, MOVE_TIME, settings.n_terms)
+    limits = MoveLimits(settings.max_rate, settings.max_accel)
+    res = optimize_move(move_objective(arm, basis), basis, limits, maxiter=settings.maxiter)
+    return basis, res, limits
+
+
+def run_variant(elbow: str, settings: MoveSettings, device="cpu", log=print) -> tuple[dict, dict]:
+    """All methods of one variant in one batch: returns (scores per method, time series)."""
+    arm = MoveArm(elbow, settings, 4, device)
+    t = arm.times
+    freqs, md = in_plane_modes(arm, settings.shaper_modes)
+    log(f"{elbow}: in-plane modes for the shapers {', '.join(f'{f:.4g}' for f in freqs)} Hz")
+    shaped = shaped_profiles(freqs, t)
+    basis, res, limits = optimize_variant(elbow, settings, device)
+    log(f"{elbow}: optimised cost {res.cost_initial:.4g} -> {res.cost_final:.4g} in {res.iterations} iterations "
+        f"({res.evaluations} gradients): {res.message}")
+    methods = ["open_loop", "zv", "zvd", "optimized"]
+    q1 = np.stack([MoveBasis(AMPLITUDE, MOVE_TIME, 0).base(t)[0], shaped["zv"], shaped["zvd"],
+                   basis.evaluate(res.coefficients, t)[0]])
+    s = arm.series(q1)
+    pose0 = arm.state.pose.numpy()[0, arm.tip_node, :3, 3]
+    s["rest_deflection"] = pose0 - np.array([SPEC.length1 + SPEC.length2, 0.0, 0.0])
+    scores = {m: series_metrics(s, i, elbow) for i, m in enumerate(methods)}
+    scores["optimized"].update(cost_initial=res.cost_initial, cost_final=res.cost_final, iterations=res.iterations,
+                               limit_ratio=list(limits.violation(basis, res.coefficients)),
+                               coefficients=res.coefficients.tolist())
+    for name in ("zv", "zvd"):
+        scores[name]["shaper_s"] = shaped[name + "_shaper"].duration
+    s.update(methods=methods, frequencies=freqs, modes_table=md.table(0))
+    return scores, s
+
+
+def summary(settings: MoveSettings, device="cpu", log=print) -> tuple[dict, dict]:
+    """The JSON summary of both variants (keys of issue 15) and the time series per variant."""
+    sa, series_a = run_variant("locked", settings, device, log)
+    sb, series_b = run_variant("passive", settings, device, log)
+    best_shaper = min(sa["zv"]["residual_m"], sa["zvd"]["residual_m"])
+    out = {"residual_open_loop_m": sa["open_loop"]["residual_m"], "residual_shaped_m": best_shaper,
+           "residual_optimized_m": sa["optimized"]["residual_m"], "move_time_s": MOVE_TIME,
+           "residual_zv_m": sa["zv"]["residual_m"], "residual_zvd_m": sa["zvd"]["residual_m"],
+           "elbow_rate_open_loop": sb["open_loop"]["elbow_rate"], "elbow_rate_optimized": sb["optimized"]["elbow_rate"],
+           "settings": vars(settings).copy(), "locked": sa, "passive": sb}
+    out["goal_a_met"] = bool(out["residual_optimized_m"] * 10 <= out["residual_open_loop_m"]
+                             and out["residual_optimized_m"] < best_shaper)
+    out["goal_b_met"] = bool(out["elbow_rate_optimized"] <= 0.01 * out["elbow_rate_open_loop"])
+    return out, {"locked": series_a, "passive": series_b}
