@@ -108,6 +108,9 @@ def main(argv=None):
     p.add_argument("--terms", type=int, default=10, help="basis functions of the optimised move")
     p.add_argument("--iterations", type=int, default=60, help="L-BFGS-B iterations per variant")
     p.add_argument("--frames", type=int, default=120, help="animation frames")
+    p.add_argument("--check-elements", type=int, default=8,
+                   help="re-run every command on a finer arm (elements per link; 0: no check)")
+    p.add_argument("--check-dt", type=float, default=2.5e-3, help="time step of the finer arm [s]")
     p.add_argument("--device", default="cpu")
     a = p.parse_args(argv)
     if a.quick:
@@ -115,6 +118,9 @@ def main(argv=None):
         a.frames = 12
     else:
         settings = MoveSettings(elements=a.elements, dt=a.dt, n_terms=a.terms, maxiter=a.iterations)
+    check = None
+    if a.check_elements and not a.quick:
+        check = MoveSettings(elements=a.check_elements, dt=a.check_dt, post=settings.post)
     out = Path(a.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -123,7 +129,7 @@ def main(argv=None):
         print(f"error: {e}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    res, series = summary(settings, a.device)
+    res, series = summary(settings, a.device, check=check)
     res["wall_s"] = time.perf_counter() - t0
     write_text(out / "vibration_free_move.json", json.dumps(res, indent=1))
     plot(series, out / "vibration_free_move.png")
@@ -134,6 +140,11 @@ def main(argv=None):
           f"{res['goal_a_met']}")
     print(f"(b) passive elbow: residual elbow rate (rms) q1 = t - sin t {res['elbow_rate_open_loop']:.3g} rad/s, "
           f"optimised {res['elbow_rate_optimized']:.3g} rad/s; goal (<= 1 %) met: {res['goal_b_met']}")
+    if check is not None:
+        ca, cb = res["check"]["locked"], res["check"]["passive"]
+        print(f"the same commands on FF{check.elements} at h = {check.dt:g} s: (a) residual "
+              + ", ".join(f"{m} {ca[m]['residual_m']:.3g} m" for m in ca) + "; (b) elbow rate "
+              + ", ".join(f"{m} {cb[m]['elbow_rate']:.3g} rad/s" for m in cb))
     print(f"wrote {out / 'vibration_free_move.json'}, .png, .gif in {res['wall_s']:.1f} s")
     return 0
 

@@ -136,7 +136,7 @@ def optimize_move(objective, basis: MoveBasis, limits: MoveLimits | None, c0=Non
 
     bounds = None if bound is None else [(-bound / step, bound / step)] * basis.n_terms
     res = scipy.optimize.minimize(total, c0 / step, jac=True, method="L-BFGS-B", bounds=bounds,
-                                  options={"maxiter": maxiter})
+                                  options={"maxiter": maxiter, "ftol": 0.0, "gtol": 0.0})
     return OptimizationResult(coefficients=np.asarray(res.x) * step, cost_initial=history[0],
                               cost_final=float(res.fun), history=history, iterations=int(res.nit),
                               evaluations=int(res.nfev), message=str(res.message))

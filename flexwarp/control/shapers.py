@@ -66,9 +66,9 @@ def zvd(freq_hz: float, zeta: float = 0.0) -> Shaper:
 
 
 def residual_ratio(shaper: Shaper, omega, zeta: float = 0.0):
-    """Residual vibration amplitude of an oscillator (omega [rad/s], zeta) after the shaper's impulses, relative to
-    that after one unit impulse: V = exp(-zeta omega t_N) sqrt(C^2 + S^2), C, S = sum A_i exp(zeta omega t_i)
-    (cos, sin)(omega_d t_i). omega may be an array."""
+    """Singer & Seering's residual vibration V of an oscillator (omega [rad/s], zeta) after the shaper's impulses,
+    relative to that after one unit impulse at the last impulse time t_N: V = exp(-zeta omega t_N) sqrt(C^2 + S^2),
+    C, S = sum A_i exp(zeta omega t_i) (cos, sin)(omega_d t_i). omega may be an array."""
     w = np.asarray(omega, dtype=np.float64)[..., None]
     wd = w * math.sqrt(1.0 - zeta * zeta)
     e = shaper.amplitudes * np.exp(zeta * w * shaper.times)

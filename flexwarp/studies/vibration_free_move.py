@@ -149,14 +149,14 @@ def settle_time(t, err, band=SETTLE_BAND):
     return float(t[outside[-1] + 1])
 
 
-def in_plane_modes(arm: MoveArm, count: int, min_hz: float = 0.5):
-    """Frequencies [Hz] of the first `count` flexible in-plane (xy) modes at the arm's static pose (flexwarp.modes;
-    the joint-1 drive held). In-plane: more node translation along y than along z; below min_hz: the passive
-    elbow's near-rigid swing, which no shaper of a 2 pi s move can cancel."""
+def in_plane_modes(model, state, count: int, min_hz: float = 0.5):
+    """Frequencies [Hz] of the first `count` flexible in-plane (xy) modes of instance 0 at its pose
+    (flexwarp.modes; drives held), and the Modes. In-plane: more node motion along y / about z than along z /
+    about y; below min_hz: the passive elbow's near-rigid swing, which no shaper of a 2 pi s move can cancel."""
     from flexwarp.derivatives.modes import modes
 
-    md = modes(arm.model, arm.state, count=4 * count + 4)
-    shapes = md.node_shapes(arm.model.n_node)[0]  # (k, nn, 6)
+    md = modes(model, state, count=4 * count + 4)
+    shapes = md.node_shapes(model.n_node)[0]  # (k, nn, 6)
     freqs = []
     for f, sh in zip(md.frequencies[0], shapes):
         if np.isfinite(f) and f > min_hz and np.sum(sh[:, 1] ** 2 + sh[:, 5] ** 2) > np.sum(sh[:, 2] ** 2 +
@@ -165,16 +165,17 @@ def in_plane_modes(arm: MoveArm, count: int, min_hz: float = 0.5):
     return freqs[:count], md
 
 
-def shaped_profiles(freqs, t):
-    """q1 of the ZV and ZVD moves (same total time T): the rest-to-rest base of duration T - shaper duration
-    convolved with the shaper of every listed mode (multi-mode shaper = product of the single-mode ones)."""
+def shaped_profiles(freqs):
+    """q1(t) of the ZV and ZVD moves (same total time T; callables of t): the rest-to-rest base of duration
+    T - shaper duration convolved with the shaper of every listed mode (multi-mode shaper = product of the
+    single-mode ones); also the shapers (keys "zv_shaper", "zvd_shaper")."""
     out = {}
     for name, design in (("zv", zv), ("zvd", zvd)):
         sh = design(freqs[0])
         for f in freqs[1:]:
             sh = sh.then(design(f))
         base = MoveBasis(AMPLITUDE, MOVE_TIME - sh.duration, 0)
-        out[name] = shape(lambda tau, b=base: b.base(tau)[0], sh, t)
+        out[name] = lambda t, b=base, sh=sh: shape(lambda tau: b.base(tau)[0], sh, t)
         out[name + "_shaper"] = sh
     return out
 
@@ -217,43 +218,69 @@ def optimize_variant(elbow: str, settings: MoveSettings, device="cpu"):
     return basis, res, limits
 
 
-def run_variant(elbow: str, settings: MoveSettings, device="cpu", log=print) -> tuple[dict, dict]:
-    """All methods of one variant in one batch: returns (scores per method, time series)."""
-    arm = MoveArm(elbow, settings, 4, device)
-    t = arm.times
-    freqs, md = in_plane_modes(arm, settings.shaper_modes)
+METHODS = ("open_loop", "zv", "zvd", "optimized")
+
+
+def variant_commands(elbow: str, settings: MoveSettings, device="cpu", log=print):
+    """q1(t) of every method (callables of t [s]) and what designed them: (commands, info)."""
+    arm = MoveArm(elbow, settings, 1, device)
+    freqs, md = in_plane_modes(arm.model, arm.state, settings.shaper_modes)
     log(f"{elbow}: in-plane modes for the shapers {', '.join(f'{f:.4g}' for f in freqs)} Hz")
-    shaped = shaped_profiles(freqs, t)
+    shaped = shaped_profiles(freqs)
     basis, res, limits = optimize_variant(elbow, settings, device)
     log(f"{elbow}: optimised cost {res.cost_initial:.4g} -> {res.cost_final:.4g} in {res.iterations} iterations "
         f"({res.evaluations} gradients): {res.message}")
-    methods = ["open_loop", "zv", "zvd", "optimized"]
-    q1 = np.stack([MoveBasis(AMPLITUDE, MOVE_TIME, 0).base(t)[0], shaped["zv"], shaped["zvd"],
-                   basis.evaluate(res.coefficients, t)[0]])
-    s = arm.series(q1)
+    seed = MoveBasis(AMPLITUDE, MOVE_TIME, 0)
+    commands = {"open_loop": lambda t: seed.base(t)[0], "zv": shaped["zv"], "zvd": shaped["zvd"],
+                "optimized": lambda t: basis.evaluate(res.coefficients, t)[0]}
+    info = dict(frequencies=freqs, modes_table=md.table(0), shapers={k: shaped[k + "_shaper"] for k in ("zv", "zvd")},
+                result=res, limits=limits, basis=basis)
+    return commands, info
+
+
+def evaluate_commands(elbow: str, settings: MoveSettings, commands: dict, device="cpu") -> tuple[dict, dict]:
+    """All methods' commands in one batch on the arm of `settings`: (scores per method, time series)."""
+    arm = MoveArm(elbow, settings, len(METHODS), device)
+    t = arm.times
+    s = arm.series(np.stack([commands[m](t) for m in METHODS]))
     pose0 = arm.state.pose.numpy()[0, arm.tip_node, :3, 3]
     s["rest_deflection"] = pose0 - np.array([SPEC.length1 + SPEC.length2, 0.0, 0.0])
-    scores = {m: series_metrics(s, i, elbow) for i, m in enumerate(methods)}
+    s["methods"] = list(METHODS)
+    return {m: series_metrics(s, i, elbow) for i, m in enumerate(METHODS)}, s
+
+
+def run_variant(elbow: str, settings: MoveSettings, device="cpu", log=print, check: MoveSettings | None = None):
+    """Designs the commands on the arm of `settings` and scores them there (and, with `check`, on a finer arm: the
+    same commands on a model they were not designed on). Returns (scores, time series, check scores or None)."""
+    commands, info = variant_commands(elbow, settings, device, log)
+    scores, s = evaluate_commands(elbow, settings, commands, device)
+    res, basis, limits = info["result"], info["basis"], info["limits"]
     scores["optimized"].update(cost_initial=res.cost_initial, cost_final=res.cost_final, iterations=res.iterations,
-                               limit_ratio=list(limits.violation(basis, res.coefficients)),
+                               gradients=res.evaluations, limit_ratio=list(limits.violation(basis, res.coefficients)),
                                coefficients=res.coefficients.tolist())
     for name in ("zv", "zvd"):
-        scores[name]["shaper_s"] = shaped[name + "_shaper"].duration
-    s.update(methods=methods, frequencies=freqs, modes_table=md.table(0))
-    return scores, s
+        scores[name]["shaper_s"] = info["shapers"][name].duration
+    s.update(frequencies=info["frequencies"], modes_table=info["modes_table"])
+    checked = evaluate_commands(elbow, check, commands, device)[0] if check is not None else None
+    return scores, s, checked
 
 
-def summary(settings: MoveSettings, device="cpu", log=print) -> tuple[dict, dict]:
+def summary(settings: MoveSettings, device="cpu", log=print, check: MoveSettings | None = None):
     """The JSON summary of both variants (keys of issue 15) and the time series per variant."""
-    sa, series_a = run_variant("locked", settings, device, log)
-    sb, series_b = run_variant("passive", settings, device, log)
+    sa, series_a, ca = run_variant("locked", settings, device, log, check)
+    sb, series_b, cb = run_variant("passive", settings, device, log, check)
     best_shaper = min(sa["zv"]["residual_m"], sa["zvd"]["residual_m"])
     out = {"residual_open_loop_m": sa["open_loop"]["residual_m"], "residual_shaped_m": best_shaper,
            "residual_optimized_m": sa["optimized"]["residual_m"], "move_time_s": MOVE_TIME,
            "residual_zv_m": sa["zv"]["residual_m"], "residual_zvd_m": sa["zvd"]["residual_m"],
            "elbow_rate_open_loop": sb["open_loop"]["elbow_rate"], "elbow_rate_optimized": sb["optimized"]["elbow_rate"],
            "settings": vars(settings).copy(), "locked": sa, "passive": sb}
+    for m in METHODS:
+        out[f"peak_torque_{m}_nm"] = sa[m]["peak_torque_nm"]
+        out[f"settle_time_{m}_s"] = sa[m]["settle_time_s"]
     out["goal_a_met"] = bool(out["residual_optimized_m"] * 10 <= out["residual_open_loop_m"]
                              and out["residual_optimized_m"] < best_shaper)
     out["goal_b_met"] = bool(out["elbow_rate_optimized"] <= 0.01 * out["elbow_rate_open_loop"])
+    if check is not None:
+        out["check"] = {"settings": vars(check).copy(), "locked": ca, "passive": cb}
     return out, {"locked": series_a, "passive": series_b}
