@@ -45,7 +45,7 @@ def plot(series, path):
         ax[0, 1].semilogy(sa["t"][post] - MOVE_TIME, np.maximum(err, 1e-12), color=c, label=lab)
         ax[1, 0].plot(sb["t"], sb["elbow_rate"][i], color=c, label=lab)
         ax[1, 1].plot(sb["t"], 1e3 * np.linalg.norm(sb["deflection"][i, :, :2], axis=1), color=c, label=lab)
-    ax[0, 1].axhline(1.0e-3, color="k", lw=0.8, ls=":", label="1 mm")
+    ax[0, 1].axhline(1.0e-3, color="k", lw=0.8, ls=":", label="1 mm (settled)")
     ax[0, 0].set(title="(a) elbow locked: in-plane tip deflection from the rigid pose", xlabel="t [s]",
                  ylabel="deflection y - rest [mm]")
     ax[0, 1].set(title="(a) after the move: |tip deflection - rest|", xlabel="t - T [s]", ylabel="[m]")
@@ -60,7 +60,13 @@ def plot(series, path):
     plt.close(fig)
 
 
-def animate(series, path, frames, magnify=100.0):
+def rotation(q):
+    """R_z(-q) in the plane, (..., 2, 2): world -> joint 1's rotating frame."""
+    c, s = np.cos(q), np.sin(q)
+    return np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], -2)
+
+
+def animate(series, path, frames, magnify=20.0):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -71,8 +77,11 @@ def animate(series, path, frames, magnify=100.0):
     sa, sb = series["locked"], series["passive"]
     t = sa["t"]
     idx = np.linspace(0, t.size - 1, frames).round().astype(int)
+    rest = sa["nodes"][:, 0]  # the static start (one full turn returns there)
+    frame = [sa["nodes"][i, :, :, :2] @ rotation(sa["q1"][i]).transpose(0, 2, 1) for i in range(len(sa["methods"]))]
+    span = 1.1 * magnify * max(np.abs(f[..., 1] - r[:, 1]).max() for f, r in zip(frame, rest))
     fig, (a0, a1) = plt.subplots(1, 2, figsize=(11, 5), constrained_layout=True)
-    a0.set(xlim=(-0.1, 3.2), ylim=(-0.4, 0.4), xlabel="x' [m] (along the rigid arm)",
+    a0.set(xlim=(-0.1, 3.2), ylim=(-span, span), xlabel="x' [m] (along the rigid arm)",
            ylabel=f"in-plane deflection x {magnify:g} [m]", title="(a) locked, joint 1's rotating frame")
     a1.set(xlim=(-3.3, 3.3), ylim=(-3.3, 3.3), aspect="equal", xlabel="x [m]", ylabel="y [m]",
            title="(b) passive elbow, top view")
@@ -82,14 +91,11 @@ def animate(series, path, frames, magnify=100.0):
     lb = {m: a1.plot([], [], "o-", color=COLORS[m], ms=3, label=LABELS[m])[0] for m in sb["methods"]}
     a0.legend(fontsize=8, loc="upper left")
     title = fig.suptitle("")
-    rest = sa["nodes"][:, 0]  # the static start (one full turn returns there)
 
     def draw(k):
         n = idx[k]
         for i, m in enumerate(sa["methods"]):
-            q = sa["q1"][i, n]
-            rot = np.array([[np.cos(q), np.sin(q)], [-np.sin(q), np.cos(q)]])
-            p = sa["nodes"][i, n, :, :2] @ rot.T
+            p = frame[i][n]
             la[m].set_data(p[:, 0], magnify * (p[:, 1] - rest[i, :, 1]))
             pb = sb["nodes"][i, n]
             lb[m].set_data(pb[:, 0], pb[:, 1])

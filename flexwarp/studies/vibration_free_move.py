@@ -24,14 +24,14 @@ import numpy as np
 from flexwarp.builder import Drive, SceneBuilder
 from flexwarp.control.move_optimization import MoveBasis, MoveLimits, optimize_move
 from flexwarp.control.shapers import shape, zv, zvd
-from flexwarp.derivatives import NodePoint, Rollout, Velocity, vjp
+from flexwarp.derivatives import NodePoint, Param, Rollout, Velocity, vjp
 from flexwarp.errors import InputError
 from flexwarp.scenes.two_link_arm import TwoLinkSpec
 from flexwarp.sections import Section
 from flexwarp.solver import SolverOptions, solve_static
 
 ELBOWS = ("locked", "passive")
-SETTLE_BAND = 1e-3  # [m]: "settled" = tip deflection within 1 mm of its rest value
+SETTLE_BAND = 1e-3  # [m]: "settled" = tip deflection within 1 mm of its rest value (also reported: 10 um)
 
 
 @dataclass
@@ -50,6 +50,8 @@ class MoveSettings:
     max_accel: float = 2.0
     shaper_modes: int = 2
     tip_weight: float = 1.0  # variant (b): weight of the tip's variance [1/s^2] against the elbow rate squared
+    robust_stiffness: float = 0.0  # > 0: optimise one command for the models at stiffness x (1, 1 + r, 1 - r)
+    robust_mass: float = 0.0  # ... and node masses x (1, 1 + r, 1 - r) (with robust_stiffness, paired)
 
     def __post_init__(self):
         if not (isinstance(self.elements, int) and self.elements >= 1):
@@ -66,9 +68,11 @@ MOVE_TIME = SPEC.drive_duration  # the seed's move time [s]
 
 
 class MoveArm:
-    """The arm of the module docstring for one elbow variant, batch instances, in static equilibrium."""
+    """The arm of the module docstring for one elbow variant, batch instances, in static equilibrium. theta
+    (batch, 2): per-instance relative changes of the elastic stiffness and the node masses (Param.scale; the
+    robust design's perturbed models), None = the arm as built."""
 
-    def __init__(self, elbow: str, settings: MoveSettings, batch: int = 1, device: str = "cpu"):
+    def __init__(self, elbow: str, settings: MoveSettings, batch: int = 1, device: str = "cpu", theta=None):
         if elbow not in ELBOWS:
             raise InputError(f"elbow must be one of {ELBOWS}, got {elbow!r}")
         s = SPEC
@@ -83,13 +87,16 @@ class MoveArm:
         self.joint2 = b.add_joint(kind, l1.last, l2.first, position=(s.length1, 0, 0), name="joint2")
         self.elbow, self.settings, self.tip_node = elbow, settings, l2.last
         self.model, self.state = b.finalize(batch=batch, device=device)
-        solve_static(self.model, self.state, load_steps=2, hold="passive")
         self.options = SolverOptions(dt=settings.dt, rho_inf=settings.rho_inf, atol=1e-12, rtol=1e-12, max_iter=40)
         outputs = [NodePoint(self.tip_node)]
         if elbow == "passive":
             outputs.append(Velocity(6 * self.model.n_node))  # the elbow's rate (the only passive coordinate)
-        self.rollout = Rollout(self.model, self.options, outputs, forces=None, targets="all")
-        self.tip0 = self.state.pose.numpy()[0, self.tip_node, :3, 3].copy()
+        self.rollout = Rollout(self.model, self.options, outputs, forces=None, targets="all",
+                               params=[Param.scale("elem_stiffness"), Param.scale("node_mass")])
+        self.theta = np.zeros((batch, 2)) if theta is None else np.asarray(theta, float).reshape(batch, 2)
+        self.rollout.pset.set(self.theta)
+        solve_static(self.rollout.model, self.state, load_steps=2, hold="passive")
+        self.tip0 = self.state.pose.numpy()[:, self.tip_node, :3, 3].copy()  # (B, 3)
 
     @property
     def times(self) -> np.ndarray:
@@ -99,7 +106,7 @@ class MoveArm:
 
     def run(self, q1: np.ndarray):
         """Rolls out joint-1 positions q1 (B, N) at self.times; returns (y (B, N, m), tape)."""
-        return self.rollout.run(self.state, np.asarray(q1, float)[:, :, None])
+        return self.rollout.run(self.state, np.asarray(q1, float)[:, :, None], self.theta)
 
     def series(self, q1: np.ndarray) -> dict:
         """Time series of a run: t, q1, tip (B, N, 3), rigid tip, elbow angle and rate, joint-1 torque."""
@@ -130,8 +137,11 @@ def series_metrics(s: dict, i: int, elbow: str) -> dict:
                tip_motion_m=float(np.max(tip.max(axis=0) - tip.min(axis=0))),
                peak_torque_nm=float(np.abs(s["torque"][i]).max()),
                peak_rate=float(np.abs(np.gradient(s["q1"][i], s["t"])).max()))
+    # settling: |deflection - its rest value| within the band from then on (time from the start of the move)
     ref = d[-int(max(1, d.shape[0] // 4)):].mean(axis=0) if elbow == "passive" else s["rest_deflection"]
-    out["settle_time_s"] = settle_time(s["t"][post] - MOVE_TIME, np.linalg.norm(d - ref, axis=1))
+    err = np.linalg.norm(s["deflection"][i] - ref, axis=1)
+    out["settle_time_s"] = settle_time(s["t"], err)
+    out["settle_time_10um_s"] = settle_time(s["t"], err, 1e-5)
     if elbow == "passive":
         r = s["elbow_rate"][i, post]
         out.update(elbow_rate=float(np.sqrt(np.mean(r * r))), elbow_rate_max=float(np.abs(r).max()))
@@ -139,8 +149,8 @@ def series_metrics(s: dict, i: int, elbow: str) -> dict:
 
 
 def settle_time(t, err, band=SETTLE_BAND):
-    """First time from which err stays within band until the end of the window; None if it is still outside the
-    band in the window's last 10 % (not settled within the window)."""
+    """First time t from which err stays within band until the end of the series; None if it is still outside the
+    band in the series' last 10 % (not settled within the scored window)."""
     outside = np.nonzero(err > band)[0]
     if outside.size == 0:
         return 0.0
@@ -190,28 +200,30 @@ def move_objective(arm: MoveArm, basis: MoveBasis):
     w = arm.settings.tip_weight
 
     def objective(c):
-        q1 = basis.evaluate(c, t)[0][None, :]
+        q1 = np.repeat(basis.evaluate(c, t)[0][None, :], arm.model.batch, axis=0)  # one command, every model
         y, tape = arm.run(q1)
         gy = np.zeros_like(y)
         if arm.elbow == "locked":
-            d = y[0, post, :3] - arm.tip0
+            d = y[:, post, :3] - arm.tip0[:, None, :]
             j = np.sum(d * d) / npost
-            gy[0, post, :3] = 2 * d / npost
+            gy[:, post, :3] = 2 * d / npost
         else:
-            d = y[0, post, :3] - y[0, post, :3].mean(axis=0)  # the mean's gradient terms sum to zero
-            r = y[0, post, 3]
+            d = y[:, post, :3] - y[:, post, :3].mean(axis=1, keepdims=True)  # the mean's gradient terms sum to 0
+            r = y[:, post, 3]
             j = (np.sum(r * r) + w * np.sum(d * d)) / npost
-            gy[0, post, :3] = 2 * w * d / npost
-            gy[0, post, 3] = 2 * r / npost
+            gy[:, post, :3] = 2 * w * d / npost
+            gy[:, post, 3] = 2 * r / npost
         du, _, _ = vjp(arm.rollout, tape, gy)
-        return float(j), fq.T @ du[0, :, 0]
+        return float(j), fq.T @ du[:, :, 0].sum(axis=0)
 
     return objective
 
 
 def optimize_variant(elbow: str, settings: MoveSettings, device="cpu"):
     """Optimised q1 coefficients of one variant: (basis, OptimizationResult, limits)."""
-    arm = MoveArm(elbow, settings, 1, device)
+    rk, rm = settings.robust_stiffness, settings.robust_mass
+    theta = np.array([(0.0, 0.0)] + ([(rk, rm), (-rk, -rm)] if (rk or rm) else []))
+    arm = MoveArm(elbow, settings, theta.shape[0], device, theta)
     basis = MoveBasis(AMPLITUDE, MOVE_TIME, settings.n_terms)
     limits = MoveLimits(settings.max_rate, settings.max_accel)
     res = optimize_move(move_objective(arm, basis), basis, limits, maxiter=settings.maxiter)
