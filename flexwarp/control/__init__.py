@@ -1,5 +1,6 @@
-"""Control in the loop (issue 15 items 1, 3): rollouts of the controller's model from the plants' state on the
-device, MPPI and adjoint-gradient MPC, PD and open-loop baselines, for the two-link arm (docs/control.md)."""
+"""Control with the simulator in the loop (issue 15): rollouts of the controller's model from the plants' state on
+the device, MPPI and adjoint-gradient MPC, PD and open-loop baselines (docs/control.md); input shapers (shapers.py)
+and adjoint-optimised moves (move_optimization.py) for vibration-free moves (docs/vibration_free_move.md)."""
 from flexwarp.control.arm import Arm, ArmConfig, node_map
 from flexwarp.control.closed_loop import (
                                           AdjointController,
