@@ -51,6 +51,8 @@ def test_checkpoint_refuses_other_scene_and_settings(tmp_path, device):
 
 def test_recording_too_large_is_refused():
     with pytest.raises(InputError, match=r"record: .* GiB; expected at most 4 GiB"):
+        run_scene(load_scene(SCENES / "two_link.toml"), t_end=5e5)  # 5e7 steps: within the step budget
+    with pytest.raises(InputError, match=r"--dt/--t-end: .* steps, more than"):
         run_scene(load_scene(SCENES / "two_link.toml"), t_end=1e9)
 
 
