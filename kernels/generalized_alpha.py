@@ -1,5 +1,6 @@
 """Lie-group generalized-alpha step kernels (Bruls, Cardona, Arnold 2012; formulation Sec. 5.2): predictor,
-configuration update, Newton update, convergence test, begin/end of a step and commit."""
+configuration update, Newton update, convergence test, begin/end of a step, commit, and the retry of a failed
+first solve from a conservative predictor (Sec. 5.6)."""
 import warp as wp
 
 from flexwarp.kernels import lie
@@ -38,6 +39,73 @@ def predict(
     a_star_out[b, i] = a
     v_out[b, i] = vn + h * (lie.ONE - gamma) * an + h * gamma * a
     dq_out[b, i] = vn + h * (lie.HALF - beta) * an + h * beta * a
+
+
+@wp.kernel
+def retry_predict(
+    # Data in:
+    frozen_in: wp.array(dtype=int),
+    status_in: wp.array(dtype=int),
+    v_n_in: wp.array2d(dtype=wp.float64),
+    vdot_n_in: wp.array2d(dtype=wp.float64),
+    a_n_in: wp.array2d(dtype=wp.float64),
+    h: wp.float64,
+    alpha_m: wp.float64,
+    alpha_f: wp.float64,
+    gamma: wp.float64,
+    beta: wp.float64,
+    # Data out:
+    v_out: wp.array2d(dtype=wp.float64),
+    vdot_out: wp.array2d(dtype=wp.float64),
+    a_star_out: wp.array2d(dtype=wp.float64),
+    dq_out: wp.array2d(dtype=wp.float64),
+    n_active_out: wp.array(dtype=int),
+):
+    """Sec. 5.6, (5.12): for the instances whose Newton solve of this step failed, the conservative start
+    Dq = v_n, with a_(n+1), v, vdot from the same linear relations as (5.4)-(5.6). Resets the active count."""
+    b, i = wp.tid()
+    if b == 0 and i == 0:
+        n_active_out[0] = 0
+    if frozen_in[b] != 0 or status_in[b] == wp.static(Status.OK.value):
+        return
+    an = a_n_in[b, i]
+    a = (alpha_f * vdot_n_in[b, i] - alpha_m * an) / (lie.ONE - alpha_m)
+    a1 = -(lie.HALF - beta) / beta * an
+    vn = v_n_in[b, i]
+    a_star_out[b, i] = a
+    vdot_out[b, i] = (a1 - a) * (lie.ONE - alpha_m) / (lie.ONE - alpha_f)
+    v_out[b, i] = vn + h * (lie.ONE - gamma) * an + h * gamma * a1
+    dq_out[b, i] = vn
+
+
+@wp.kernel
+def retry_begin(
+    # Data in:
+    frozen_in: wp.array(dtype=int),
+    lam_in: wp.array2d(dtype=wp.float64),
+    # Data in/out:
+    active_io: wp.array(dtype=int),
+    status_io: wp.array(dtype=int),
+    iters_io: wp.array(dtype=int),
+    iters_first_io: wp.array(dtype=int),
+    lam_io: wp.array2d(dtype=wp.float64),
+    n_active_io: wp.array(dtype=int),
+):
+    """Sec. 5.6: re-activates the instances that failed this step's first Newton solve (once per step), with
+    lambda_n and a fresh iteration budget; iters_first keeps the iterations of the first attempt."""
+    b = wp.tid()
+    if frozen_in[b] != 0:
+        return
+    if status_io[b] == wp.static(Status.OK.value):
+        iters_first_io[b] = 0
+        return
+    iters_first_io[b] = iters_io[b]
+    iters_io[b] = 0
+    status_io[b] = wp.static(Status.OK.value)
+    active_io[b] = 1
+    for i in range(lam_in.shape[1]):
+        lam_io[b, i] = lam_in[b, i]
+    wp.atomic_add(n_active_io, 0, 1)
 
 
 @wp.kernel
@@ -187,6 +255,7 @@ def end_step(
     # Data in:
     status_in: wp.array(dtype=int),
     iters_in: wp.array(dtype=int),
+    iters_first_in: wp.array(dtype=int),
     time_in: wp.array(dtype=wp.float64),
     h: wp.float64,
     # Data in/out (state):
@@ -195,11 +264,12 @@ def end_step(
     fail_time_io: wp.array(dtype=wp.float64),
     newton_iters_out: wp.array(dtype=int),
 ):
-    """Flags and freezes the instances that failed this step (they keep their last good state)."""
+    """Flags and freezes the instances that failed this step (they keep their last good state); the iteration
+    count includes a retried first attempt (Sec. 5.6)."""
     b = wp.tid()
     if frozen_io[b] != 0:
         return
-    newton_iters_out[b] = iters_in[b]
+    newton_iters_out[b] = iters_in[b] + iters_first_in[b]
     st = status_in[b]
     if st != wp.static(Status.OK.value):
         status_io[b] = st

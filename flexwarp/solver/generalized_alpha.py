@@ -1,8 +1,9 @@
 """Lie-group generalized-alpha time integrator with Newton iterations on the scaled iteration matrix
 (Bruls, Cardona, Arnold 2012; formulation Sec. 4.3 and 5).
 
-Every launch covers the whole batch; each instance has its own convergence test and status flag. A failed
-instance is frozen at its last good state and never touches the others.
+Every launch covers the whole batch; each instance has its own convergence test and status flag. An instance
+whose Newton solve fails is retried once within the step from a conservative predictor (Sec. 5.6); one that fails
+again is frozen at its last good state and never touches the others.
 """
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ class GeneralizedAlpha:
         self.s = self.beta * h * h if options.scaled else 1.0
         self.use_graphs = options.use_graphs
         self._graph_state = None
+        self._iters_first = wp.zeros(model.batch, dtype=int, device=model.device)  # Sec. 5.6
         jt, jd = model.joint_type.numpy()[: model.n_joint], model.joint_drive.numpy()[: model.n_joint]
         charted = np.isin(jt, [int(c) for c in CHARTED_JOINTS])
         # joints whose coordinates are re-charted past pi
@@ -57,7 +59,9 @@ class GeneralizedAlpha:
                   inputs=[ws.active, ws.sol, wp.float64(1.0), wp.float64(1.0), wp.float64(0.0), wp.float64(1.0), m.nq],
                   outputs=[ws.dq, ws.v, state.vdot, state.lam], device=dev)
         wp.copy(state.a, state.vdot)
-        wp.launch(step_kernels.end_step, dim=m.batch, inputs=[ws.status, ws.iters, state.time, wp.float64(0.0)],
+        self._iters_first.zero_()
+        wp.launch(step_kernels.end_step, dim=m.batch,
+                  inputs=[ws.status, ws.iters, self._iters_first, state.time, wp.float64(0.0)],
                   outputs=[state.frozen, state.status, state.fail_time, state.newton_iters], device=dev)
 
     # ---- one step = pre, Newton iterations, post; replayed from graphs after the first (eager) step ----
@@ -88,6 +92,18 @@ class GeneralizedAlpha:
                   outputs=[ws.active, ws.status, ws.iters, ws.n_active], device=m.device)
         self._configure(state)
 
+    def _retry(self, state):
+        """Sec. 5.6: the instances whose solve failed restart from Dq = v_n (5.12); the others are untouched."""
+        m, ws, o = self.model, self.ws, self.options
+        f = wp.float64
+        wp.launch(step_kernels.retry_predict, dim=(m.batch, m.nq),
+                  inputs=[state.frozen, ws.status, state.v, state.vdot, state.a, f(o.dt), f(self.am), f(self.af),
+                          f(self.gamma), f(self.beta)],
+                  outputs=[ws.v, ws.vdot, ws.a_star, ws.dq, ws.n_active], device=m.device)
+        wp.launch(step_kernels.retry_begin, dim=m.batch, inputs=[state.frozen, state.lam],
+                  outputs=[ws.active, ws.status, ws.iters, self._iters_first, ws.lam, ws.n_active], device=m.device)
+        self._configure(state)
+
     def _post(self, state):
         m, ws, o = self.model, self.ws, self.options
         f = wp.float64
@@ -95,7 +111,8 @@ class GeneralizedAlpha:
                   inputs=[ws.status, ws.pose, ws.q, ws.v, ws.vdot, ws.a_star, ws.lam, state.frozen,
                           f((1 - self.af) / (1 - self.am)), f(o.dt), m.n_node, m.nq],
                   outputs=[state.pose, state.q, state.v, state.vdot, state.a, state.lam, state.time], device=m.device)
-        wp.launch(step_kernels.end_step, dim=m.batch, inputs=[ws.status, ws.iters, state.time, f(o.dt)],
+        wp.launch(step_kernels.end_step, dim=m.batch,
+                  inputs=[ws.status, ws.iters, self._iters_first, state.time, f(o.dt)],
                   outputs=[state.frozen, state.status, state.fail_time, state.newton_iters], device=m.device)
         if self._has_charts:
             wp.launch(joint_charts.rechart_joints, dim=(m.n_joint, m.batch),
@@ -116,18 +133,24 @@ class GeneralizedAlpha:
             wp.capture_launch(graphs["step"])
             return
         wp.capture_launch(graphs["pre"])
+        self._newton_loop(lambda: wp.capture_launch(graphs["iter"]))
+        wp.capture_launch(graphs["retry"])
+        if self.ws.n_active.numpy()[0] > 0:
+            self._newton_loop(lambda: wp.capture_launch(graphs["iter"]))
+        wp.capture_launch(graphs["post"])
+
+    def _newton_loop(self, iteration):
         for _ in range(self.options.max_iter):
-            wp.capture_launch(graphs["iter"])
+            iteration()
             if self.ws.n_active.numpy()[0] == 0:
                 break
-        wp.capture_launch(graphs["post"])
 
     def _step_eager(self, state):
         self._pre(state)
-        for _ in range(self.options.max_iter):
-            self._iteration(state)
-            if self.ws.n_active.numpy()[0] == 0:
-                break
+        self._newton_loop(lambda: self._iteration(state))
+        self._retry(state)
+        if self.ws.n_active.numpy()[0] > 0:
+            self._newton_loop(lambda: self._iteration(state))
         self._post(state)
 
     def _capture(self, state):
@@ -137,10 +160,13 @@ class GeneralizedAlpha:
             with wp.ScopedCapture(device=dev) as cap:
                 self._pre(state)
                 wp.capture_while(self.ws.n_active, while_body=self._iteration, state=state)
+                self._retry(state)
+                wp.capture_while(self.ws.n_active, while_body=self._iteration, state=state)
                 self._post(state)
             graphs["step"] = cap.graph
         else:
-            for name, fn in (("pre", self._pre), ("iter", self._iteration), ("post", self._post)):
+            parts = (("pre", self._pre), ("iter", self._iteration), ("retry", self._retry), ("post", self._post))
+            for name, fn in parts:
                 with wp.ScopedCapture(device=dev) as cap:
                     fn(state)
                 graphs[name] = cap.graph
