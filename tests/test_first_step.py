@@ -9,8 +9,10 @@ import pytest
 from flexwarp.builder import SceneBuilder
 from flexwarp.cli import main
 from flexwarp.finalize import finalize_batch
+from flexwarp.kernels.codes import Status
 from flexwarp.sections import Material, Section
 from flexwarp.solver import GeneralizedAlpha, SolverOptions
+from flexwarp.solver.options import alpha_coefficients
 
 SILICONE = Material(E=1.0e6, nu=0.45, rho=1100.0)
 ROD = Section.circle(0.02)
@@ -29,10 +31,10 @@ def soft_rod(kind, value, n_elem=20):
     return b
 
 
-def tip_track(builder, h, t_end=0.5, every=0.01):
+def tip_track(builder, h, device, t_end=0.5, every=0.01):
     """Tip displacement every `every` s, the Newton iterations of each step (one instance), the final state and
     the largest initial acceleration."""
-    model, state = builder.finalize(device="cpu")
+    model, state = builder.finalize(device=device)
     tip0 = state.positions[0, -1].copy()
     sim = GeneralizedAlpha(model, SolverOptions(dt=h, max_iter=MAX_ITER))
     sim.initialize(state)
@@ -47,8 +49,29 @@ def tip_track(builder, h, t_end=0.5, every=0.01):
     return np.array(track), np.array(iters), state, acc0
 
 
+def test_cause_is_the_predictor_extrapolating_the_initial_accelerations(device):
+    """Without the retry the first step fails; the predictor (5.4) turns the tip by h^2 (1/2 - beta + beta alpha_f /
+    (1 - alpha_m)) vdot_0 = 0.94 rad, while the converged first step (with the retry) turns it by 0.034 rad."""
+    h = 1e-2
+    model, state = soft_rod("tendon", 0.5).finalize(device=device)
+    plain = GeneralizedAlpha(model, SolverOptions(dt=h, max_iter=MAX_ITER), retry=False)
+    plain.initialize(state)
+    am, af, _, beta = alpha_coefficients(0.5)
+    predicted = h * h * (0.5 - beta + beta * af / (1 - am)) * state.vdot.numpy()[0, -6:]
+    plain.step(state)
+    assert state.status.numpy()[0] == Status.NOT_CONVERGED
+    model, state = soft_rod("tendon", 0.5).finalize(device=device)
+    sim = GeneralizedAlpha(model, SolverOptions(dt=h, max_iter=MAX_ITER))
+    sim.initialize(state)
+    sim.step(state)
+    assert state.status.numpy()[0] == 0
+    converged = h * sim.ws.dq.numpy()[0, 6 * (model.n_node - 1) : 6 * model.n_node]
+    assert 0.9 < np.linalg.norm(predicted[3:]) < 1.0
+    assert 0.02 < np.linalg.norm(converged[3:]) < 0.05
+
+
 @pytest.mark.parametrize("kind,value,tol", [("tendon", 0.5, 0.06), ("moment", 0.004, 0.025)])
-def test_soft_rod_loaded_at_t0_converges_and_matches_a_ten_times_smaller_step(kind, value, tol):
+def test_soft_rod_loaded_at_t0_converges_and_matches_a_ten_times_smaller_step(kind, value, tol, device):
     """0.5 N of tendon tension at an 8 mm offset (or the equal dead end moment 0.004 N m) from t = 0: the initial
     angular accelerations are ~5e4 rad/s^2; at h = 1e-2 the first step's ordinary solve fails (its iteration count
     exceeds max_iter: it was retried) and the retry converges; the tip's path over 1 s agrees with h = 1e-3 (every
@@ -56,9 +79,9 @@ def test_soft_rod_loaded_at_t0_converges_and_matches_a_ten_times_smaller_step(ki
     difference / largest displacement): moment 1.70% here and 1.66-1.70% at 1/10 to 1/2 of the load, which need
     no retry; tendon 4.6% here, 2.9% at 0.3 N (retried), 1.8-2.2% at 0.05-0.2 N (not retried): the error grows
     smoothly with the load (compression and follower moment), with no jump where the retry sets in."""
-    coarse, it_c, _, acc0 = tip_track(soft_rod(kind, value), 1e-2, t_end=1.0)
+    coarse, it_c, _, acc0 = tip_track(soft_rod(kind, value), 1e-2, device, t_end=1.0)
     assert 3e4 < acc0 < 1e5
-    fine, it_f, _, _ = tip_track(soft_rod(kind, value), 1e-3, t_end=1.0)
+    fine, it_f, _, _ = tip_track(soft_rod(kind, value), 1e-3, device, t_end=1.0)
     assert it_c[0] > MAX_ITER  # the first solve failed and was retried within the step
     assert it_f.max() <= MAX_ITER  # the reference needed no retry
     scale = np.abs(fine).max()
@@ -66,12 +89,12 @@ def test_soft_rod_loaded_at_t0_converges_and_matches_a_ten_times_smaller_step(ki
     assert np.abs(coarse - fine).max() < tol * scale
 
 
-def test_retry_does_not_change_steps_that_converge_and_failures_stay_contained():
+def test_retry_does_not_change_steps_that_converge_and_failures_stay_contained(device):
     """Three instances in one batch: no tension (converges from the ordinary predictor), 0.5 N at t = 0 (retried at
     the first step) and 1e5 N (fails both attempts): the first two equal runs of their own bit for bit, the third
     is flagged at the first step and frozen at its initial state."""
     builders = [soft_rod("tendon", t) for t in (0.0, 0.5, 1e5)]
-    model, state = finalize_batch(builders, device="cpu")
+    model, state = finalize_batch(builders, device=device)
     pose0 = state.pose.numpy()[2].copy()
     sim = GeneralizedAlpha(model, SolverOptions(dt=1e-2, max_iter=MAX_ITER))
     sim.initialize(state)
@@ -82,7 +105,7 @@ def test_retry_does_not_change_steps_that_converge_and_failures_stay_contained()
     assert state.fail_time.numpy()[2] == pytest.approx(1e-2) and state.newton_iters.numpy()[2] == 2 * MAX_ITER
     np.testing.assert_array_equal(state.pose.numpy()[2], pose0)
     for b, t in ((0, 0.0), (1, 0.5)):
-        _, iters, alone, _ = tip_track(soft_rod("tendon", t), 1e-2, t_end=0.1)
+        _, iters, alone, _ = tip_track(soft_rod("tendon", t), 1e-2, device, t_end=0.1)
         np.testing.assert_array_equal(state.pose.numpy()[b], alone.pose.numpy()[0])
         np.testing.assert_array_equal(state.v.numpy()[b], alone.v.numpy()[0])
         assert state.newton_iters.numpy()[b] == iters[-1]
@@ -126,7 +149,7 @@ t_end = 0.5
 """
 
 
-def test_scene_file_with_initial_tension_runs_under_flexwarp_run(tmp_path):
+def test_scene_file_with_initial_tension_runs_under_flexwarp_run(tmp_path, device):
     """A 6-element silicone arm with 2 N of tendon tension from t = 0 (the run failed at its first step before
     Sec. 5.6): `flexwarp run` exits 0 at dt = 1e-2, and its recorded tip path agrees with dt = 1e-3 to 3% of the
     largest displacement."""
@@ -135,7 +158,7 @@ def test_scene_file_with_initial_tension_runs_under_flexwarp_run(tmp_path):
     paths = {}
     for dt in ("1e-2", "1e-3"):
         paths[dt] = tmp_path / f"run_{dt}.npz"
-        assert main(["run", str(scene), "--dt", dt, "--out", str(paths[dt]), "--quiet"]) == 0
+        assert main(["run", str(scene), "--dt", dt, "--out", str(paths[dt]), "--quiet", "--device", str(device)]) == 0
     coarse, fine = np.load(paths["1e-2"]), np.load(paths["1e-3"])
     assert coarse["newton_iters"].max() > MAX_ITER and fine["newton_iters"].max() <= MAX_ITER
     at = np.searchsorted(fine["t"], coarse["t"] - 1e-9)

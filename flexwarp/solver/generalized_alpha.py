@@ -23,9 +23,10 @@ class GeneralizedAlpha:
     """Lie-group generalized-alpha time integrator for a batched Model.
 
     Usage: sim = GeneralizedAlpha(model, SolverOptions(dt=1e-2)); sim.initialize(state); sim.step(state).
+    retry=False leaves out the retry of a failed solve (Sec. 5.6), e.g. to measure what it rescues.
     """
 
-    def __init__(self, model: Model, options: SolverOptions):
+    def __init__(self, model: Model, options: SolverOptions, retry: bool = True):
         self.model = model
         self.options = options
         warn_undamped_constraints(options, model.n_joint)  # issue 17
@@ -37,6 +38,7 @@ class GeneralizedAlpha:
         self.s = self.beta * h * h if options.scaled else 1.0
         self.use_graphs = options.use_graphs
         self._graph_state = None
+        self.retry = bool(retry)
         self._iters_first = wp.zeros(model.batch, dtype=int, device=model.device)  # Sec. 5.6
         jt, jd = model.joint_type.numpy()[: model.n_joint], model.joint_drive.numpy()[: model.n_joint]
         charted = np.isin(jt, [int(c) for c in CHARTED_JOINTS])
@@ -95,6 +97,9 @@ class GeneralizedAlpha:
     def _retry(self, state):
         """Sec. 5.6: the instances whose solve failed restart from Dq = v_n (5.12); the others are untouched."""
         m, ws, o = self.model, self.ws, self.options
+        if not self.retry:
+            wp.launch(step_kernels.reset_count, dim=1, outputs=[ws.n_active], device=m.device)
+            return
         f = wp.float64
         wp.launch(step_kernels.retry_predict, dim=(m.batch, m.nq),
                   inputs=[state.frozen, ws.status, state.v, state.vdot, state.a, f(o.dt), f(self.am), f(self.af),
