@@ -21,7 +21,7 @@ import sys
 import warnings
 
 import flexwarp
-from flexwarp.errors import InputError
+from flexwarp.errors import InputError, one_line
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -87,7 +87,7 @@ def _main(argv=None) -> int:
     try:
         mod, args = parse(argv)
     except UsageError as e:
-        print(e, file=sys.stderr)
+        print(one_line(e), file=sys.stderr)
         return EXIT_INPUT
     except SystemExit as e:  # --help, --version
         return e.code if isinstance(e.code, int) else EXIT_OK
@@ -98,7 +98,7 @@ def _main(argv=None) -> int:
         init_warp()
         return int(mod.run(args))
     except InputError as e:
-        print(f"flexwarp {mod.NAME}: error: {e}", file=sys.stderr)
+        print(f"flexwarp {mod.NAME}: error: {one_line(e)}", file=sys.stderr)  # one line (issue 17)
         return EXIT_INPUT
     except KeyboardInterrupt:
         hint = mod.interrupted(args) if hasattr(mod, "interrupted") else ""
@@ -108,6 +108,6 @@ def _main(argv=None) -> int:
         if os.environ.get("FLEXWARP_DEBUG"):
             raise
         where = f" ({type(e).__name__})"
-        print(f"flexwarp {mod.NAME}: internal error{where}: {e}; run with FLEXWARP_DEBUG=1 for the traceback",
+        print(f"flexwarp {mod.NAME}: internal error{where}: {one_line(e)}; run with FLEXWARP_DEBUG=1 for the traceback",
               file=sys.stderr)
         return EXIT_INTERNAL

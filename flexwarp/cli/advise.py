@@ -68,15 +68,20 @@ def _candidates(args):
 
 def run(args) -> int:
     import os
+    from pathlib import Path
 
-    from flexwarp.io.atomic import check_writable
+    from flexwarp.io.atomic import check_writable, remove_stale_temps
+    from flexwarp.io.input_files import check_regular_file
     from flexwarp.studies.advise import Cache, advise, check_reference, format_table, parse_reference
 
     cands = _candidates(args)
     ref = parse_reference(args.reference)
     check_device(args.device)
     cache_path = os.path.expanduser(args.cache)
+    if os.path.exists(cache_path) and not os.path.isdir(cache_path):
+        check_regular_file(cache_path, "--cache")  # a fifo or device would block the JSON read (issue 17)
     check_writable(cache_path, "--cache")
+    remove_stale_temps(Path(cache_path).parent)  # of an interrupted cache write
     echo = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     cache = Cache(cache_path)
     if args.check_reference:

@@ -62,6 +62,25 @@ def _outputs(args) -> dict:
     return outs
 
 
+def _refuse_special(path, what: str):
+    """An existing input that is not a regular file (a device, fifo or socket: np.load or a CSV reader would block
+    or read without bound) is refused in one line, as `flexwarp run` does (flexwarp.io.input_files)."""
+    from flexwarp.io.input_files import check_regular_file
+
+    if Path(path).exists() and not Path(path).is_dir():
+        check_regular_file(path, what)
+
+
+def _check_sweep_inputs(folder):
+    """The files a sweep report reads: manifest.json, results.csv and the chunk files."""
+    folder = Path(folder)
+    for name in ("manifest.json", "results.csv"):
+        _refuse_special(folder / name, "sweep file")
+    if (folder / "chunks").is_dir():
+        for p in sorted((folder / "chunks").iterdir()):
+            _refuse_special(p, "sweep chunk file")
+
+
 FILE_SUFFIXES = (".png", ".gif", ".jpg", ".pdf", ".svg", ".npz", ".csv", ".json", ".usda", ".toml")
 """Suffixes that make --out a file name, not the folder a sweep's report needs."""
 
@@ -87,9 +106,13 @@ def _report_dir(args) -> Path | None:
 
 
 def _plot_sweep(args) -> int:
+    from flexwarp.io.atomic import remove_stale_temps
     from flexwarp.studies.sweep.report import report_from_folder
 
-    rep = report_from_folder(args.output, _report_dir(args), "--out" if args.out else "report folder")
+    _check_sweep_inputs(args.output)
+    report_dir = _report_dir(args)
+    remove_stale_temps(report_dir if report_dir is not None else Path(args.output) / "report")
+    rep = report_from_folder(args.output, report_dir, "--out" if args.out else "report folder")
     print(rep["summary"])
     print(f"wrote {rep['report_dir']}/ ({', '.join(rep['files'])}) from {rep['source']}")
     return EXIT_OK
@@ -102,11 +125,15 @@ def _is_study_folder(folder) -> bool:
 
 
 def _plot_study(args) -> int:
-    from flexwarp.studies.two_link import redraw_study_figure
+    from flexwarp.io.atomic import remove_stale_temps
+    from flexwarp.studies.two_link import FIGURE_NAME, redraw_study_figure, study_files
 
     for option in ("--usd", "--animate"):
         if getattr(args, option[2:]):
             raise InputError(f"{option}: {args.output!r} is a two-link study folder, whose runs hold no node poses")
+    for p in study_files(args.output).values():
+        _refuse_special(p, "study run file")
+    remove_stale_temps((Path(args.out) if args.out else Path(args.output) / FIGURE_NAME).parent)
     path, labels = redraw_study_figure(args.output, args.out)
     print(f"wrote {path} ({', '.join(labels)})")
     return EXIT_OK
@@ -120,6 +147,7 @@ def run(args) -> int:
         if not (Path(args.output) / "manifest.json").exists() and _is_study_folder(args.output):
             return _plot_study(args)
         return _plot_sweep(args)
+    _refuse_special(args.output, "input")
     data = read_output(args.output)
     for option, key in (("--usd", "draw_node_names"), ("--animate", "draw_elem_node")):
         if getattr(args, option[2:]) and not ("pose0" in data and key in data):
