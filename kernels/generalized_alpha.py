@@ -109,6 +109,31 @@ def retry_begin(
 
 
 @wp.kernel
+def limit_retry_increment(
+    # Data in:
+    active_in: wp.array(dtype=int),
+    iters_first_in: wp.array(dtype=int),
+    n_node: int,
+    max_rotation: wp.float64,
+    # Data in/out:
+    sol_io: wp.array2d(dtype=wp.float64),
+):
+    """Sec. 5.6, (5.13): in a retried solve only, the whole increment of an instance is scaled by
+    min(1, max_rotation / max_i |dx_i,W|) (the node rotation increments); first attempts are untouched."""
+    b = wp.tid()
+    if active_in[b] == 0 or iters_first_in[b] == 0:
+        return
+    largest = wp.float64(0.0)
+    for i in range(n_node):
+        w = wp.vec3d(sol_io[b, 6 * i + 3], sol_io[b, 6 * i + 4], sol_io[b, 6 * i + 5])
+        largest = wp.max(largest, wp.length(w))
+    if largest > max_rotation:
+        scale = max_rotation / largest
+        for k in range(sol_io.shape[1]):
+            sol_io[b, k] = sol_io[b, k] * scale
+
+
+@wp.kernel
 def configure(
     # Data in:
     active_in: wp.array(dtype=int),
@@ -235,13 +260,15 @@ def begin_step(
     lam_out: wp.array2d(dtype=wp.float64),
     q_out: wp.array2d(dtype=wp.float64),
     n_active_out: wp.array(dtype=int),
+    iters_first_out: wp.array(dtype=int),
 ):
-    """Activates the non-frozen instances; the predictor keeps lambda_n and q_n."""
+    """Activates the non-frozen instances; the predictor keeps lambda_n and q_n; no instance is retrying."""
     b = wp.tid()
     act = 1 - frozen_in[b]
     active_out[b] = act
     status_out[b] = wp.static(Status.OK.value)
     iters_out[b] = 0
+    iters_first_out[b] = 0
     if b == 0:
         n_active_out[0] = 1
     for i in range(lam_in.shape[1]):

@@ -168,3 +168,33 @@ def test_scene_file_with_initial_tension_runs_under_flexwarp_run(tmp_path, devic
     scale = np.abs(d_f).max()
     assert scale > 0.05
     assert np.abs(d_c - d_f).max() < 0.03 * scale
+
+
+def bang_bang_failures(device, n_env=8, n_steps=150, seed=7):
+    """Failed instance-steps of SoftArmEnv at dt = 0.01 s (1 substep) under bang-bang tendon tensions."""
+    import torch
+
+    from flexwarp.envs.soft_arm_env import SoftArmEnv
+
+    rng = np.random.default_rng(seed)
+    env = SoftArmEnv(n_env, device=str(device), dt=0.01, substeps=1, episode_time=1e3, seed=1)
+    env.reset(seed=1)
+    tension, failures = np.zeros((n_env, 4)), 0
+    for _ in range(n_steps):
+        flip = rng.random((n_env, 4)) < 0.05
+        tension = np.where(flip, env.max_tension - tension, tension)
+        *_, info = env.step(torch.as_tensor(tension))
+        failures += int(info["_failure"].sum())
+    return failures
+
+
+def test_damped_retry_keeps_the_soft_arm_env_running_at_twice_its_step(device, monkeypatch):
+    """SoftArmEnv at dt = 0.01 s, 1 substep (its default is 0.005 s x 2), each of the four tendons flipping between
+    0 and 1875 N with probability 0.05 per step, 8 instances x 1.5 s: a retry without the rotation limit (5.13)
+    leaves failed instances (measured 3; 11 in 16 instances x 3 s, and without any retry all 16 failed there); the
+    damped retry none (0 of 16 x 3 s too)."""
+    import flexwarp.solver.generalized_alpha as ga
+
+    assert bang_bang_failures(device) == 0
+    monkeypatch.setattr(ga, "RETRY_MAX_ROTATION", 1e30)
+    assert bang_bang_failures(device) > 0

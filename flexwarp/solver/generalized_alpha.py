@@ -18,6 +18,9 @@ from flexwarp.solver.newton_system import assemble, linear_solve
 from flexwarp.solver.options import SolverOptions, alpha_coefficients, warn_undamped_constraints
 from flexwarp.solver.workspace import Workspace
 
+RETRY_MAX_ROTATION = 1.0
+"""Largest node rotation increment [rad] of one Newton iteration in a retried solve (Sec. 5.6, (5.13))."""
+
 
 class GeneralizedAlpha:
     """Lie-group generalized-alpha time integrator for a batched Model.
@@ -53,7 +56,7 @@ class GeneralizedAlpha:
         wp.copy(state.vdot, ws.zeros_nq)
         wp.copy(state.lam, ws.zeros_lam)
         wp.launch(step_kernels.begin_step, dim=m.batch, inputs=[state.frozen, state.lam, state.q],
-                  outputs=[ws.active, ws.status, ws.iters, ws.lam, ws.q, ws.n_active], device=dev)
+                  outputs=[ws.active, ws.status, ws.iters, ws.lam, ws.q, ws.n_active, self._iters_first], device=dev)
         assemble(m, ws, state, state.pose, ws.identity_tan, state.q, state.v, state.vdot, state.lam,
                  1.0, 0.0, 1.0, 0.0, acc_level=1)
         linear_solve(m, ws, self.options.linear_solver)
@@ -61,7 +64,6 @@ class GeneralizedAlpha:
                   inputs=[ws.active, ws.sol, wp.float64(1.0), wp.float64(1.0), wp.float64(0.0), wp.float64(1.0), m.nq],
                   outputs=[ws.dq, ws.v, state.vdot, state.lam], device=dev)
         wp.copy(state.a, state.vdot)
-        self._iters_first.zero_()
         wp.launch(step_kernels.end_step, dim=m.batch,
                   inputs=[ws.status, ws.iters, self._iters_first, state.time, wp.float64(0.0)],
                   outputs=[state.frozen, state.status, state.fail_time, state.newton_iters], device=dev)
@@ -71,7 +73,8 @@ class GeneralizedAlpha:
         m, ws, o = self.model, self.ws, self.options
         f = wp.float64
         wp.launch(step_kernels.begin_step, dim=m.batch, inputs=[state.frozen, state.lam, state.q],
-                  outputs=[ws.active, ws.status, ws.iters, ws.lam, ws.q, ws.n_active], device=m.device)
+                  outputs=[ws.active, ws.status, ws.iters, ws.lam, ws.q, ws.n_active, self._iters_first],
+                  device=m.device)
         wp.launch(step_kernels.predict, dim=(m.batch, m.nq),
                   inputs=[ws.active, state.v, state.vdot, state.a, f(o.dt), f(self.am), f(self.af), f(self.gamma),
                           f(self.beta)],
@@ -86,6 +89,10 @@ class GeneralizedAlpha:
         assemble(m, ws, state, ws.pose, ws.tan, ws.q, ws.v, ws.vdot, ws.lam, self.s, self.s,
                  self.s * self.beta_p, self.s * self.gamma_p, time_offset=h)
         linear_solve(m, ws, o.linear_solver)
+        if self.retry:  # damped increments of a retried solve only (Sec. 5.6, (5.13))
+            wp.launch(step_kernels.limit_retry_increment, dim=m.batch,
+                      inputs=[ws.active, self._iters_first, m.n_node, f(RETRY_MAX_ROTATION)], outputs=[ws.sol],
+                      device=m.device)
         wp.launch(step_kernels.newton_update, dim=(m.batch, m.n),
                   inputs=[ws.active, ws.sol, f(h), f(self.beta_p), f(self.gamma_p), f(1.0 / self.s), m.nq],
                   outputs=[ws.dq, ws.v, ws.vdot, ws.lam], device=m.device)
