@@ -136,10 +136,11 @@ def test_largest_stable_step_by_bisection(device):
     assert 0.2 < r["h_ok"] < 0.5
     assert st.passes("RR", 1, r["h_ok"], 0.5, device=device)[0]
     assert not st.passes("RR", 1, r["h_fail"], 0.5, device=device)[0]
-    # the flexible arm: numerical damping buys step size (rho_inf 0.9 needs a ~10x smaller step than 0.5)
+    # the flexible arm: numerical damping buys step size (rho_inf 0.9 needs a ~6x smaller step than 0.5 with the
+    # retry of a failed step, Sec. 5.6; ~10x without it)
     f5 = st.largest_step("FF", 1, 0.5, ratio=1.2, device=device)
     f9 = st.largest_step("FF", 1, 0.9, ratio=1.2, device=device)
-    assert f5["h_ok"] > 0.1 and f9["h_ok"] < 0.05
+    assert f5["h_ok"] > 0.1 and f9["h_ok"] < 0.08 and f9["h_ok"] < f5["h_ok"] / 3
 
 
 def test_planar_joint_spins_through_many_turns(device):
