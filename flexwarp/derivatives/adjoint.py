@@ -53,7 +53,7 @@ def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None, s0=None):
             lin = rollout.jac.at(rec)
             rhs = xp.zeros((m.batch, m.n, 1))
             rhs[:, :nq] = lin.apply_q_t(mu)
-            nu = xp.solve(xp.mt(lin.jw), rhs)
+            nu = lin.solve_t(rhs)
             gu[:, n] = -xp.to_numpy(xp.matmul(xp.mt(lin.g_u), nu))[:, :, 0]
             gth -= xp.to_numpy(xp.matmul(xp.mt(lin.g_theta), nu))[:, :, 0]
             mu = lin.apply_p_t(mu - lin.apply_e_t(nu))

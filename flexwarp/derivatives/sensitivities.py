@@ -57,7 +57,7 @@ def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None
         rec = rollout.step(n, u[:, n], base)
         lin = rollout.jac.at(rec)
         px = lin.apply_p(sx)
-        dw = -xp.solve(lin.jw, lin.apply_e(px) + lin.g_theta)
+        dw = -lin.solve(lin.apply_e(px) + lin.g_theta)
         sx = px + lin.apply_q(dw[:, :nq])
         y[:, n] = output_values(m, rollout.outputs, rec)
         dy[:, n] = xp.to_numpy(xp.matmul(xp.asarray(output_jacobian(m, rollout.outputs, rec)), sx))

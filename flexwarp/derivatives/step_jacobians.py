@@ -26,9 +26,11 @@ from flexwarp.derivatives.backend import NumpyBackend
 from flexwarp.errors import InputError
 from flexwarp.kernels import step_derivatives as sk
 from flexwarp.kernels.lie import mat66d
+from flexwarp.derivatives.structured import BLOCK_NAMES, BlockAlgebra, Blocks, add_geometric, iteration_blocks
+from flexwarp.solver.elimination import elimination_plan
 from flexwarp.solver.newton_system import assemble, dense_matrix
 from flexwarp.solver.options import SolverOptions, alpha_coefficients
-from flexwarp.solver.workspace import Workspace
+from flexwarp.solver.workspace import Workspace, block_array
 
 GK_EPS = 1e-3  # step of the 4th-order central difference of the joint forces (truncation ~ eps^4)
 
@@ -132,12 +134,68 @@ class StepLinearization:
         out[:, 2 * nq : 3 * nq] = xp.matmul(xp.mt(self.sm), nu)
         return out
 
+    def solve(self, r):
+        """J_w^{-1} r (r: (B, n, k))."""
+        return self.xp.solve(self.jw, r)
+
+    def solve_t(self, r):
+        """J_w^{-T} r."""
+        return self.xp.solve(self.xp.mt(self.jw), r)
+
     def dense(self):
         """Dense (dG/dx_n (B, n, nx), P (B, nx, nx), Q (B, nx, nq)) for inspection and tests."""
-        b, nx, xp = self.jw.shape[0], 4 * self.nq, self.xp
+        b, nx, xp = self.tan.shape[0], 4 * self.nq, self.xp
         p = self.apply_p(xp.eye(nx, b))
         q = self.apply_q(xp.eye(self.nq, b))
         return xp.to_numpy(self.apply_e(p)), xp.to_numpy(p), xp.to_numpy(q)
+
+
+class BlockStepLinearization(StepLinearization):
+    """StepLinearization kept in the block storage (structured.py): J_w and E applied and solved blockwise, with
+    the structured elimination for J_w and its transpose; `jw` is formed densely only when asked for (tests)."""
+
+    def __init__(self, coef, nn, nq, alg, jb, eb, cb, mb, tan, ad, g_u, g_theta):
+        self.coef, self.nn, self.nq, self.alg = coef, nn, nq, alg
+        self.jb, self.eb, self.cb, self.mb = jb, eb, cb, mb
+        self.tan, self.ad, self.g_u, self.g_theta = tan, ad, g_u, g_theta
+        self.xp = NumpyBackend()
+        self._vel = [[float(x) for x in row] for row in coef.vel]
+        self._qv = [float(x) for x in coef.q_vel]
+        self._t = None
+
+    @property
+    def jw(self):
+        return self.alg.dense(self.jb)
+
+    def _pad(self, x):
+        out = np.zeros((x.shape[0], 6 * self.nn + self.alg.nz, x.shape[2]))
+        out[:, : self.nq] = x
+        return out
+
+    def _transposed(self):
+        if self._t is None:
+            self._t = [x.transposed() for x in (self.jb, self.eb, self.cb, self.mb)]
+        return self._t
+
+    def apply_e(self, x):
+        nq, mv, pad = self.nq, self.alg.matvec, self._pad
+        return (mv(self.eb, pad(x[:, :nq]), col_cfg=True) + mv(self.cb, pad(x[:, nq : 2 * nq]), True, True)
+                + mv(self.mb, pad(x[:, 2 * nq : 3 * nq]), True, True))
+
+    def apply_e_t(self, nu):
+        nq, mv = self.nq, self.alg.matvec
+        _, et, ct, mt = self._transposed()
+        out = np.zeros((nu.shape[0], 4 * nq, nu.shape[2]))
+        out[:, :nq] = mv(et, nu)[:, :nq]
+        out[:, nq : 2 * nq] = mv(ct, nu, col_cfg=True)[:, :nq]
+        out[:, 2 * nq : 3 * nq] = mv(mt, nu, col_cfg=True)[:, :nq]
+        return out
+
+    def solve(self, r):
+        return self.alg.solve(self.jb, r)
+
+    def solve_t(self, r):
+        return self.alg.solve(self._transposed()[0], r)
 
 
 class StepJacobians:
@@ -172,6 +230,37 @@ class StepJacobians:
         self.use_graphs = options.use_graphs
         self._graph = None
         self._gk_maps = self._joint_index_maps()
+        self._setup_blocks()
+
+    def _setup_blocks(self):
+        """The block path (structured.py) where the NumPy backend is used and the beam graph is a forest; the
+        dense path otherwise (cycles among the beam elements, backend "torch")."""
+        m = self.model
+        plan = elimination_plan(m)
+        self.structured = plan is not None and self.xp.name == "numpy"
+        if not self.structured:
+            return
+        nz = m.n - 6 * m.n_node
+        en = m.elem_node.numpy()[: m.n_elem] if m.n_elem else np.zeros((0, 2), int)
+        self.alg = BlockAlgebra(en, plan, m.n_node, nz, m.n_jcoord)
+        self._elem_node = en
+        self.blk = [[block_array(getattr(self.ws, k).shape, getattr(self.ws, k).dtype, m.device) for k in BLOCK_NAMES]
+                    for _ in range(3)]
+        jp, jc = m.joint_parent.numpy()[: m.n_joint], m.joint_child.numpy()[: m.n_joint]
+        adr, nco = m.joint_coord_adr.numpy()[: m.n_joint], m.joint_ncoord.numpy()[: m.n_joint]
+        self._groups = []
+        for j in range(m.n_joint):
+            grp = [("n", int(nd), slice(off, off + 6)) for nd, off in ((jp[j], 0), (jc[j], 6)) if nd >= 0]
+            if adr[j] >= 0:
+                grp.append(("q", int(adr[j]), slice(12, 12 + int(nco[j]))))
+            self._groups.append(grp)
+
+    def set_structured(self, on: bool):
+        """Switches between the block path and the dense reference path (tests compare them)."""
+        if on and not hasattr(self, "alg"):
+            raise InputError("the block path needs the NumPy backend and beam elements without cycles")
+        self.structured = bool(on)
+        self._graph = None
 
     def _joint_index_maps(self):
         """Per joint: (local rows, global rows, local cols, global cols) of its geometric-stiffness block."""
@@ -207,11 +296,15 @@ class StepJacobians:
         if "xi" in rec:
             self.xi.assign(np.ascontiguousarray(rec["xi"]))
 
-    def _assemble(self, model, res, k, m, c, toff, mat_out=None, res_out=None, acc=0, state=None):
+    def _assemble(self, model, res, k, m, c, toff, mat_out=None, res_out=None, acc=0, state=None, blk_out=None):
         ws = self.ws
         assemble(model, ws, state or self.st, ws.pose, ws.identity_tan, ws.q, ws.v, ws.vdot, ws.lam, res, k, m, c,
                  time_offset=toff, acc_level=acc)
-        if mat_out is not None:
+        if blk_out is not None:  # the block path: keep the blocks, no dense matrix
+            for dst, name in zip(blk_out, BLOCK_NAMES):
+                src = getattr(ws, name)
+                wp.copy(getattr(dst, "storage", dst), getattr(src, "storage", src))
+        elif mat_out is not None:
             wp.copy(mat_out, dense_matrix(model, ws))
         if res_out is not None:
             wp.copy(res_out, ws.resid)
@@ -220,11 +313,12 @@ class StepJacobians:
         """Every launch of `at` (replayed from a graph after the first call): K, M, C, the residuals, K_g, T, Ad."""
         m, c = self.model, self.coef
         s, h = c.s, c.h
-        self._assemble(m, s, s, 0.0, 0.0, h, self.mats[0], self.res[0])
+        blk = self.blk if self.structured else [None] * 3
+        self._assemble(m, s, s, 0.0, 0.0, h, self.mats[0], self.res[0], blk_out=blk[0])
         # with res = k = 0 the dynamic rows x velocity columns hold only s M (resp. s C, joint damping included):
         # the joint blocks (B, B^T, B_q) lie in the constraint rows and multiplier columns
-        self._assemble(m, 0.0, 0.0, s, 0.0, h, self.mats[1])
-        self._assemble(m, 0.0, 0.0, 0.0, s, h, self.mats[2])
+        self._assemble(m, 0.0, 0.0, s, 0.0, h, self.mats[1], blk_out=blk[1])
+        self._assemble(m, 0.0, 0.0, 0.0, s, h, self.mats[2], blk_out=blk[2])
         for k, mk in enumerate(self.params.shifted_models() if self.params is not None else []):
             self._assemble(mk, s, s, 0.0, 0.0, h, res_out=self.res[k + 1])
         for su, ru in zip(self.st_u, self.res_u):
@@ -269,14 +363,17 @@ class StepJacobians:
         nq = m.nq
         self._load(rec)
         self._run_launches()
-        a_k, a_m, a_c = (xp.from_warp(x) for x in self.mats)
-        kg, bq, gk = self._geometric()
-        e_cfg = a_k[:, :, :nq] + kg
-        sm, sc = xp.zeros_like(e_cfg), xp.zeros_like(e_cfg)
-        sm[:, :nq], sc[:, :nq] = a_m[:, :nq, :nq], a_c[:, :nq, :nq]
-        lin = StepLinearization(c, m.n_node, nq, None, e_cfg, sc, sm, xp.from_warp(self.tan), xp.from_warp(self.ad),
-                                None, None, xp)
-        lin.jw = self._iteration_matrix(lin, a_k)
+        if self.structured:
+            lin, bq, gk = self._block_linearization()
+        else:
+            a_k, a_m, a_c = (xp.from_warp(x) for x in self.mats)
+            kg, bq, gk = self._geometric()
+            e_cfg = a_k[:, :, :nq] + kg
+            sm, sc = xp.zeros_like(e_cfg), xp.zeros_like(e_cfg)
+            sm[:, :nq], sc[:, :nq] = a_m[:, :nq, :nq], a_c[:, :nq, :nq]
+            lin = StepLinearization(c, m.n_node, nq, None, e_cfg, sc, sm, xp.from_warp(self.tan),
+                                    xp.from_warp(self.ad), None, None, xp)
+            lin.jw = self._iteration_matrix(lin, a_k)
         g_u = self.inputs.jacobian(c.s, gk, bq) if self.inputs.size else np.zeros((m.batch, m.n, 0))
         lin.g_u = xp.asarray(g_u)
         res = [xp.from_warp(r) for r in self.res]
@@ -284,6 +381,22 @@ class StepJacobians:
             lin.g_u[:, :, col] = xp.from_warp(ru) - res[0]
         lin.g_theta = xp.stack([r - res[0] for r in res[1:]], 2) if len(res) > 1 else xp.zeros((m.batch, m.n, 0))
         return lin
+
+    def _block_linearization(self):
+        """BlockStepLinearization of the launched step, bq and the joints' local K_g blocks (NumPy)."""
+        m, c = self.model, self.coef
+        nn, ne, nz = m.n_node, m.n_elem, self.alg.nz
+        kb, mb, cb = (Blocks.from_workspace(arrs, nn, ne, nz) for arrs in self.blk)
+        tan, ad = self.tan.numpy(), self.ad.numpy()
+        if m.n_joint:
+            gk, bq = self.gk.numpy(), self.bq.numpy()
+        else:
+            gk, bq = np.zeros((m.batch, 0, sk.NLOC, sk.NLOC)), np.zeros((m.batch, 0, 6, 3))
+        jb = iteration_blocks(kb, cb, mb, tan, float(c.gamma_p), float(c.beta_p), m.n_jcoord, self._elem_node)
+        add_geometric(jb, self._groups, gk, c.s, tan)
+        eb = add_geometric(kb, self._groups, gk, c.s)
+        lin = BlockStepLinearization(c, nn, m.nq, self.alg, jb, eb, cb, mb, tan, ad, None, None)
+        return lin, bq, gk
 
     def _iteration_matrix(self, lin, a_k):
         """J_w = [E Q, Bc]: (K + K_g) T blockwise + gamma' s C + beta' s M, then the multiplier columns."""
