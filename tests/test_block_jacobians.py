@@ -6,6 +6,8 @@ import pytest
 from derivative_cases import TIGHT, arm, crank_targets, four_bar, rel_err, tendon_arm
 
 from flexwarp.derivatives import NodePoint, Param, Rollout, TrackingCost, sensitivities, vjp
+from flexwarp.derivatives.structured import BlockAlgebra
+from flexwarp.solver.elimination import elimination_plan
 
 PARAMS = [Param.scale("elem_stiffness"), Param.scale("node_mass"), Param.scale("joint_damping")]
 
@@ -37,7 +39,7 @@ def test_block_step_equals_dense_step(scene, device):
     """J_w, E, E^T, and the solves with J_w and J_w^T (several right-hand sides) of the block path equal the
     dense path's (1e-10 relative); the arm and the four-bar have cross blocks (joints between two nodes)."""
     ro, state, u = case(scene, device)
-    assert ro.jac.structured
+    assert ro.jac.structured and ro.jac.dev_ops is not None
     _, tape = ro.run(state, u, steps=5)
     d, s = dense_and_block(ro, tape.records[-1])
     assert rel_err(s.jw, d.jw) < 1e-12
@@ -49,8 +51,27 @@ def test_block_step_equals_dense_step(scene, device):
     assert rel_err(s.apply_e_t(nu), d.apply_e_t(nu)) < 1e-12
     assert rel_err(s.solve(nu), d.solve(nu)) < 1e-10
     assert rel_err(s.solve_t(nu), d.solve_t(nu)) < 1e-10
-    if scene != "tendon_arm":
-        assert s.jb.cross  # the Woodbury part is exercised
+    if scene != "tendon_arm":  # joints between two nodes: their K_g blocks are virtual elements' offd blocks
+        assert len(ro.jac._elem_node) > ro.model.n_elem
+
+
+def test_woodbury_cross_blocks_equal_dense(device):
+    """Where virtual elements would close a cycle the cross blocks stay apart (Woodbury): forced here on the
+    four-bar, the block solves still equal the dense ones."""
+    ro, state, u = case("four_bar", device)
+    _, tape = ro.run(state, u, steps=4)
+    d, _ = dense_and_block(ro, tape.records[-1])
+    jac, m = ro.jac, ro.model
+    jac._elem_node = m.elem_node.numpy()[: m.n_elem]
+    jac._slots = {k: v for k, v in jac._slots.items() if v < 2 * m.n_elem}
+    jac.alg = BlockAlgebra(jac._elem_node, elimination_plan(m), m.n_node, jac.alg.nz, m.n_jcoord)
+    jac.dev_ops = None  # the host path (NumPy) is the one with cross blocks
+    s = jac.at(tape.records[-1])
+    assert s.ops.cross
+    nu = np.random.default_rng(1).standard_normal((m.batch, m.n, 2))
+    assert rel_err(s.jw, d.jw) < 1e-12
+    assert rel_err(s.solve(nu), d.solve(nu)) < 1e-10
+    assert rel_err(s.solve_t(nu), d.solve_t(nu)) < 1e-10
 
 
 def test_block_gradients_equal_dense_gradients(device):

@@ -23,10 +23,11 @@ import warp as wp
 
 from flexwarp.builder import make_state
 from flexwarp.derivatives.backend import NumpyBackend
+from flexwarp.derivatives.block_ops import DeviceBlockOps, HostBlockOps, host_sets
+from flexwarp.derivatives.structured import BLOCK_NAMES, BlockAlgebra, add_geometric, block_plan, iteration_blocks
 from flexwarp.errors import InputError
 from flexwarp.kernels import step_derivatives as sk
 from flexwarp.kernels.lie import mat66d
-from flexwarp.derivatives.structured import BLOCK_NAMES, BlockAlgebra, Blocks, add_geometric, iteration_blocks
 from flexwarp.solver.elimination import elimination_plan
 from flexwarp.solver.newton_system import assemble, dense_matrix
 from flexwarp.solver.options import SolverOptions, alpha_coefficients
@@ -151,51 +152,45 @@ class StepLinearization:
 
 
 class BlockStepLinearization(StepLinearization):
-    """StepLinearization kept in the block storage (structured.py): J_w and E applied and solved blockwise, with
-    the structured elimination for J_w and its transpose; `jw` is formed densely only when asked for (tests)."""
+    """StepLinearization kept in the block storage (block_ops.py, structured.py): J_w and E applied and solved
+    blockwise, with the structured elimination for J_w and its transpose; `jw` is formed densely only when asked
+    for (tests). Valid until the next StepJacobians.at (the device blocks are reused)."""
 
-    def __init__(self, coef, nn, nq, alg, jb, eb, cb, mb, tan, ad, g_u, g_theta):
-        self.coef, self.nn, self.nq, self.alg = coef, nn, nq, alg
-        self.jb, self.eb, self.cb, self.mb = jb, eb, cb, mb
-        self.tan, self.ad, self.g_u, self.g_theta = tan, ad, g_u, g_theta
+    def __init__(self, coef, nn, nq, n, ops, tan, ad):
+        self.coef, self.nn, self.nq, self.n, self.ops = coef, nn, nq, n, ops
+        self.tan, self.ad, self.g_u, self.g_theta = tan, ad, None, None
         self.xp = NumpyBackend()
         self._vel = [[float(x) for x in row] for row in coef.vel]
         self._qv = [float(x) for x in coef.q_vel]
-        self._t = None
 
     @property
     def jw(self):
-        return self.alg.dense(self.jb)
+        b = self.tan.shape[0]
+        return self.ops.matvec([("J", np.broadcast_to(np.eye(self.n), (b, self.n, self.n)).copy(), 0, 0, 0)])
 
     def _pad(self, x):
-        out = np.zeros((x.shape[0], 6 * self.nn + self.alg.nz, x.shape[2]))
+        out = np.zeros((x.shape[0], self.n, x.shape[2]))
         out[:, : self.nq] = x
         return out
 
-    def _transposed(self):
-        if self._t is None:
-            self._t = [x.transposed() for x in (self.jb, self.eb, self.cb, self.mb)]
-        return self._t
-
     def apply_e(self, x):
-        nq, mv, pad = self.nq, self.alg.matvec, self._pad
-        return (mv(self.eb, pad(x[:, :nq]), col_cfg=True) + mv(self.cb, pad(x[:, nq : 2 * nq]), True, True)
-                + mv(self.mb, pad(x[:, 2 * nq : 3 * nq]), True, True))
+        nq, pad = self.nq, self._pad
+        return self.ops.matvec([("E", pad(x[:, :nq]), 0, 1, 0), ("C", pad(x[:, nq : 2 * nq]), 0, 1, 1),
+                                ("M", pad(x[:, 2 * nq : 3 * nq]), 0, 1, 1)])
 
     def apply_e_t(self, nu):
-        nq, mv = self.nq, self.alg.matvec
-        _, et, ct, mt = self._transposed()
+        nq, mv = self.nq, self.ops.matvec
         out = np.zeros((nu.shape[0], 4 * nq, nu.shape[2]))
-        out[:, :nq] = mv(et, nu)[:, :nq]
-        out[:, nq : 2 * nq] = mv(ct, nu, col_cfg=True)[:, :nq]
-        out[:, 2 * nq : 3 * nq] = mv(mt, nu, col_cfg=True)[:, :nq]
+        out[:, :nq] = mv([("E", nu, 1, 0, 0)])[:, :nq]
+        out[:, nq : 2 * nq] = mv([("C", nu, 1, 1, 0)])[:, :nq]
+        out[:, 2 * nq : 3 * nq] = mv([("M", nu, 1, 1, 0)])[:, :nq]
         return out
 
     def solve(self, r):
-        return self.alg.solve(self.jb, r)
+        return self.ops.solve(np.asarray(r, float))
 
     def solve_t(self, r):
-        return self.alg.solve(self._transposed()[0], r)
+        return self.ops.solve(np.asarray(r, float), transpose=True)
 
 
 class StepJacobians:
@@ -236,16 +231,6 @@ class StepJacobians:
         """The block path (structured.py) where the NumPy backend is used and the beam graph is a forest; the
         dense path otherwise (cycles among the beam elements, backend "torch")."""
         m = self.model
-        plan = elimination_plan(m)
-        self.structured = plan is not None and self.xp.name == "numpy"
-        if not self.structured:
-            return
-        nz = m.n - 6 * m.n_node
-        en = m.elem_node.numpy()[: m.n_elem] if m.n_elem else np.zeros((0, 2), int)
-        self.alg = BlockAlgebra(en, plan, m.n_node, nz, m.n_jcoord)
-        self._elem_node = en
-        self.blk = [[block_array(getattr(self.ws, k).shape, getattr(self.ws, k).dtype, m.device) for k in BLOCK_NAMES]
-                    for _ in range(3)]
         jp, jc = m.joint_parent.numpy()[: m.n_joint], m.joint_child.numpy()[: m.n_joint]
         adr, nco = m.joint_coord_adr.numpy()[: m.n_joint], m.joint_ncoord.numpy()[: m.n_joint]
         self._groups = []
@@ -254,6 +239,18 @@ class StepJacobians:
             if adr[j] >= 0:
                 grp.append(("q", int(adr[j]), slice(12, 12 + int(nco[j]))))
             self._groups.append(grp)
+        bp = block_plan(m, self._groups, elimination_plan) if self.xp.name == "numpy" else None
+        self.structured = bp is not None
+        if not self.structured:
+            return
+        self._elem_node, plan, self._slots = bp
+        self.alg = BlockAlgebra(self._elem_node, plan, m.n_node, m.n - 6 * m.n_node, m.n_jcoord)
+        self.blk = [[block_array(getattr(self.ws, k).shape, getattr(self.ws, k).dtype, m.device) for k in BLOCK_NAMES]
+                    for _ in range(3)]  # K, M, C
+        pairs = [[i for k, i, _ in g if k == "n"] for g in self._groups]
+        on_device = all(len(p) < 2 or p[0] == p[1] or (p[0], p[1]) in self._slots for p in pairs)
+        self.dev_ops = DeviceBlockOps(m, self.ws, self._elem_node, plan, self._groups, self._slots,
+                                      [self.blk[0], self.blk[2], self.blk[1]]) if on_device else None
 
     def set_structured(self, on: bool):
         """Switches between the block path and the dense reference path (tests compare them)."""
@@ -332,6 +329,8 @@ class StepJacobians:
                       outputs=[self.gk, self.bq], device=m.device)
         wp.launch(sk.node_step_maps, dim=(m.batch, m.n_node), inputs=[self.xi, wp.float64(1.0)],
                   outputs=[self.tan, self.ad], device=m.device)
+        if self.structured and self.dev_ops is not None:
+            self.dev_ops.launch_build(self.tan, self.gk, c.gamma_p, c.beta_p, s)
 
     def _run_launches(self):
         if not self.use_graphs:
@@ -386,17 +385,19 @@ class StepJacobians:
         """BlockStepLinearization of the launched step, bq and the joints' local K_g blocks (NumPy)."""
         m, c = self.model, self.coef
         nn, ne, nz = m.n_node, m.n_elem, self.alg.nz
-        kb, mb, cb = (Blocks.from_workspace(arrs, nn, ne, nz) for arrs in self.blk)
         tan, ad = self.tan.numpy(), self.ad.numpy()
         if m.n_joint:
             gk, bq = self.gk.numpy(), self.bq.numpy()
         else:
             gk, bq = np.zeros((m.batch, 0, sk.NLOC, sk.NLOC)), np.zeros((m.batch, 0, 6, 3))
+        if self.dev_ops is not None:
+            return BlockStepLinearization(c, nn, m.nq, m.n, self.dev_ops, tan, ad), bq, gk
+        kb, mb, cb = host_sets(self.blk, nn, ne, nz, len(self._elem_node) - ne)
         jb = iteration_blocks(kb, cb, mb, tan, float(c.gamma_p), float(c.beta_p), m.n_jcoord, self._elem_node)
-        add_geometric(jb, self._groups, gk, c.s, tan)
-        eb = add_geometric(kb, self._groups, gk, c.s)
-        lin = BlockStepLinearization(c, nn, m.nq, self.alg, jb, eb, cb, mb, tan, ad, None, None)
-        return lin, bq, gk
+        add_geometric(jb, self._groups, gk, c.s, tan, self._slots)
+        eb = add_geometric(kb, self._groups, gk, c.s, slots=self._slots)
+        ops = HostBlockOps(self.alg, dict(J=jb, E=eb, C=cb, M=mb))
+        return BlockStepLinearization(c, nn, m.nq, m.n, ops, tan, ad), bq, gk
 
     def _iteration_matrix(self, lin, a_k):
         """J_w = [E Q, Bc]: (K + K_g) T blockwise + gamma' s C + beta' s M, then the multiplier columns."""

@@ -37,10 +37,12 @@ class Blocks:
     cross: list = dataclasses.field(default_factory=list)  # (row node, col node, G (B, 6, 6))
 
     @staticmethod
-    def from_workspace(arrays, nn, ne, nz):
-        """arrays: the five block arrays (BLOCK_NAMES) of an assembly."""
+    def from_workspace(arrays, nn, ne, nz, nv=0):
+        """arrays: the five block arrays (BLOCK_NAMES) of an assembly; nv zero virtual elements appended."""
         d, o, cc, cr, bd = (batch_first(a) for a in arrays)
-        return Blocks(d[:, :nn].copy(), o[:, : 2 * ne].copy(), np.transpose(cc[:, :, :nz], (0, 1, 3, 2)).copy(),
+        offd = np.zeros((d.shape[0], 2 * (ne + nv), 6, 6))
+        offd[:, : 2 * ne] = o[:, : 2 * ne]
+        return Blocks(d[:, :nn].copy(), offd, np.transpose(cc[:, :, :nz], (0, 1, 3, 2)).copy(),
                       cr[:, :, :nz].copy(), bd[:, :nz, :nz].copy())
 
     def transposed(self) -> Blocks:
@@ -157,10 +159,12 @@ def iteration_blocks(kb: Blocks, cb: Blocks, mb: Blocks, tan, gamma_p, beta_p, n
     return Blocks(diag, offd, ccol, crow, border)
 
 
-def add_geometric(jb: Blocks, groups, gk, s, tan=None):
+def add_geometric(jb: Blocks, groups, gk, s, tan=None, slots=None):
     """Adds s K_g (times T on the node columns when tan is given) of every joint: groups[j] = [(kind, index,
     local slice)] with kind "n" (node) or "q" (first border column of its passive coordinates); gk (B, nj, 15, 15).
-    Node-node blocks of two different nodes go to jb.cross."""
+    Node-node blocks of two different nodes go to the offd slot slots[(row node, col node)] (an element or a
+    virtual element of the joint), else to jb.cross."""
+    slots = slots or {}
     for j, grp in enumerate(groups):
         for rk, ri, rl in grp:
             for ck, ci, cl in grp:
@@ -171,6 +175,8 @@ def add_geometric(jb: Blocks, groups, gk, s, tan=None):
                 if rk == "n" and ck == "n":
                     if ri == ci:
                         jb.diag[:, ri] += g
+                    elif (ri, ci) in slots:
+                        jb.offd[:, slots[(ri, ci)]] += g
                     else:
                         jb.cross.append((ri, ci, g))
                 elif rk == "n":
@@ -180,3 +186,67 @@ def add_geometric(jb: Blocks, groups, gk, s, tan=None):
                 else:
                     jb.border[:, ri : ri + nr, ci : ci + nc] += g
     return jb
+
+
+class _PlanModel:
+    """The fields of a Model that elimination_plan reads, with other beam elements (virtual ones added)."""
+
+    def __init__(self, model, elem_node):
+        self.n_node, self.n_elem, self.n_joint, self.n_jcoord = model.n_node, len(elem_node), model.n_joint, \
+            model.n_jcoord
+        self.joint_parent, self.joint_child = model.joint_parent, model.joint_child
+        self.elem_node = _Host(np.asarray(elem_node, int).reshape(-1, 2))
+
+
+class _Host:
+    def __init__(self, a):
+        self.a = a
+
+    def numpy(self):
+        return self.a
+
+
+def block_plan(model, groups, plan_fn):
+    """(elem_node with virtual elements (ne + nv, 2), plan, offd slots of the joints' node pairs) such that the
+    joints' cross blocks are offd blocks of virtual elements and the elimination stays a forest; without virtual
+    elements (Woodbury for the cross blocks) where they would close a cycle; None where the beams alone do."""
+    en = model.elem_node.numpy()[: model.n_elem] if model.n_elem else np.zeros((0, 2), int)
+    pairs = {}
+    for e, (a, b) in enumerate(en):
+        pairs[(int(a), int(b))], pairs[(int(b), int(a))] = 2 * e, 2 * e + 1
+    virtual = []
+    for grp in groups:
+        nodes = [i for k, i, _ in grp if k == "n"]
+        if len(nodes) == 2 and nodes[0] != nodes[1] and (nodes[0], nodes[1]) not in pairs:
+            e = len(en) + len(virtual)
+            pairs[(nodes[0], nodes[1])], pairs[(nodes[1], nodes[0])] = 2 * e, 2 * e + 1
+            virtual.append(nodes)
+    aug = np.concatenate([en, np.array(virtual, int).reshape(-1, 2)])
+    plan = plan_fn(_PlanModel(model, aug))
+    if plan is not None:
+        return aug, _with_passive_columns(plan, model, groups), pairs
+    plan = plan_fn(_PlanModel(model, en))
+    if plan is None:
+        return None
+    real = {k: v for k, v in pairs.items() if v < 2 * len(en)}
+    return en, _with_passive_columns(plan, model, groups), real
+
+
+def _with_passive_columns(plan, model, groups):
+    """The plan's border columns plus the passive coordinates of the joints on each node (K_g couples a node to
+    them; the Newton matrix does not), with the fill of eliminated children."""
+    cols = [set(int(c) for c in plan["cols"][i, : plan["ncols"][i]]) for i in range(model.n_node)]
+    for grp in groups:
+        qs = [range(i, i + sl.stop - sl.start) for k, i, sl in grp if k == "q"]
+        for k, i, _ in grp:
+            if k == "n":
+                for q in qs:
+                    cols[i].update(q)
+    for i in plan["order"]:
+        if plan["parent"][i] >= 0:
+            cols[plan["parent"][i]] |= cols[i]
+    width = max(1, max((len(c) for c in cols), default=1))
+    arr = np.zeros((model.n_node, width), int)
+    for i, c in enumerate(cols):
+        arr[i, : len(c)] = sorted(c)
+    return dict(plan, ncols=np.array([len(c) for c in cols]), cols=arr)

@@ -1,0 +1,129 @@
+"""Products and solves with the step's block matrices J_w, E_cfg = K + K_g, s C, s M (docs/derivatives_adjoint.md
+§7), behind one interface: `DeviceBlockOps` (Warp kernels on the model's device, kernels.block_jacobians and
+kernels.block_solve; the matrices never leave the device, the vectors (B, n, k) cross once per product) where the
+joints' node pairs can be virtual elements of the elimination forest, else `HostBlockOps` (NumPy, structured.py,
+the cross blocks by Woodbury)."""
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from flexwarp.derivatives.structured import BLOCK_NAMES, Blocks
+from flexwarp.kernels import block_jacobians as bk
+from flexwarp.kernels import block_solve as bs
+from flexwarp.kernels.codes import Status
+from flexwarp.kernels.lie import mat66d, vec6d
+from flexwarp.solver.workspace import block_array
+
+
+class HostBlockOps:
+    """NumPy block sets of one step: names "J", "E", "C", "M"."""
+
+    def __init__(self, alg, sets):
+        self.alg, self.sets, self._t = alg, sets, {}
+
+    def _get(self, name, transpose):
+        if not transpose:
+            return self.sets[name]
+        if name not in self._t:
+            self._t[name] = self.sets[name].transposed()
+        return self._t[name]
+
+    def matvec(self, terms):
+        """sum of A x over terms (name, x (B, n, k), transpose, col_cfg, row_dyn)."""
+        return sum(self.alg.matvec(self._get(nm, t), x, bool(c), bool(r)) for nm, x, t, c, r in terms)
+
+    def solve(self, x, transpose=False):
+        return self.alg.solve(self._get("J", transpose), x)
+
+    @property
+    def cross(self):
+        return self.sets["J"].cross
+
+
+class DeviceBlockOps:
+    """Device block arrays of J_w and E_cfg (built by kernels.block_jacobians.jw_blocks inside the step's graph)
+    and the saved C, M blocks; products and multi-RHS structured solves by kernels."""
+
+    def __init__(self, model, ws, elem_node, plan, groups, slots, kcm):
+        dev, b, nn = model.device, model.batch, model.n_node
+        self.model, self.dev, self.nn, self.nz, self.njc = model, dev, nn, model.n - 6 * nn, model.n_jcoord
+        self.n_aug = len(elem_node)
+        self.elem_node = wp.array(np.asarray(elem_node, np.int32).reshape(-1, 2), dtype=int, device=dev)
+        self.plan = {k: wp.array(np.asarray(v, np.int32), dtype=int, device=dev) for k, v in plan.items()}
+        nj = max(model.n_joint, 1)
+        ja, jb_, q0, nq, slot = (np.full(nj, -1, np.int32) for _ in range(5))
+        slot = np.zeros((nj, 2), np.int32)
+        for j, grp in enumerate(groups):
+            nodes = [(i, sl.start // 6) for k, i, sl in grp if k == "n"]
+            for i, side in nodes:
+                (ja if side == 0 else jb_)[j] = i
+            for k, i, sl in grp:
+                if k == "q":
+                    q0[j], nq[j] = i, sl.stop - sl.start
+            if ja[j] >= 0 and jb_[j] >= 0 and ja[j] != jb_[j]:
+                slot[j] = slots[(ja[j], jb_[j])], slots[(jb_[j], ja[j])]
+        self.joint = [wp.array(a, dtype=int, device=dev) for a in (ja, jb_, q0, nq)]
+        self.joint_slot = wp.array(slot, dtype=int, device=dev)
+        self.kcm = kcm  # saved K, C, M block arrays (BLOCK_NAMES order)
+        shapes = [getattr(ws, k).shape for k in BLOCK_NAMES]
+        shapes[1] = (max(2 * self.n_aug, 1), b)
+        dtypes = [getattr(ws, k).dtype for k in BLOCK_NAMES]
+        self.jset = [block_array(s, d, dev) for s, d in zip(shapes, dtypes)]
+        self.eset = [block_array(s, d, dev) for s, d in zip(shapes, dtypes)]
+        zz = max(self.nz, 1)
+        self.scratch = [block_array((nn, b), mat66d, dev), block_array((nn, zz, b), vec6d, dev),
+                        block_array((nn, zz, b), vec6d, dev), block_array((zz, zz, b), wp.float64, dev),
+                        block_array((nn, b), mat66d, dev)]
+        self.gm = block_array((nn, zz, b), vec6d, dev)
+        self._gv = {}
+        self.status = wp.zeros(b, dtype=int, device=dev)
+
+    def launch_build(self, tan, gk, gamma_p, beta_p, s):
+        """J_w and E_cfg blocks from the saved K, C, M blocks (in the step's graph)."""
+        m = self.model
+        k, c, mm = self.kcm
+        wp.launch(bk.jw_blocks, dim=m.batch,
+                  inputs=[self.elem_node, self.nn, m.n_elem, self.n_aug, self.nz, self.njc, *self.joint,
+                          self.joint_slot, m.n_joint, *k, *c, *mm, tan, gk, wp.float64(gamma_p), wp.float64(beta_p),
+                          wp.float64(s)],
+                  outputs=[*self.jset, *self.eset], device=self.dev)
+
+    def _set(self, name):
+        return {"J": self.jset, "E": self.eset, "C": self.kcm[1], "M": self.kcm[2]}[name]
+
+    def matvec(self, terms):
+        """sum of A x over terms (name, x (B, n, k), transpose, col_cfg, row_dyn)."""
+        shape = terms[0][1].shape
+        y = wp.zeros(shape, dtype=wp.float64, device=self.dev)
+        for nm, x, t, c, r in terms:
+            xa = wp.array(np.ascontiguousarray(x), dtype=wp.float64, device=self.dev)
+            wp.launch(bk.block_matvec, dim=(shape[0], shape[2]),
+                      inputs=[self.elem_node, self.nn, self.n_aug if nm in "JE" else self.model.n_elem, self.nz,
+                              self.njc, int(t), int(c), int(r),
+                              *self._set(nm), xa], outputs=[y], device=self.dev)
+        return y.numpy()
+
+    def solve(self, x, transpose=False):
+        b, _, k = x.shape
+        if k not in self._gv:
+            self._gv[k] = block_array((self.nn, k, b), vec6d, self.dev)
+        p = self.plan
+        xa = wp.array(np.ascontiguousarray(x), dtype=wp.float64, device=self.dev)
+        sol = wp.zeros(x.shape, dtype=wp.float64, device=self.dev)
+        sc = self.scratch
+        wp.launch(bs.structured_solve_multi, dim=b,
+                  inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], self.nn, self.nz, k,
+                          int(transpose), *self.jset, xa, sc[0], sc[1], sc[2], sc[3], sc[4], self._gv[k], self.gm],
+                  outputs=[sol, self.status], device=self.dev)
+        st = self.status.numpy()
+        if np.any(st != Status.OK):
+            raise np.linalg.LinAlgError("singular step iteration matrix in the structured solve")
+        return sol.numpy()
+
+    cross = ()
+
+
+def host_sets(blk, nn, ne, nz, nv):
+    """Blocks (NumPy) of the saved K, M, C block arrays."""
+    return [Blocks.from_workspace(arrs, nn, ne, nz, nv) for arrs in blk]
