@@ -24,12 +24,10 @@ def gk_block(gk: wp.array4d(dtype=wp.float64), b: int, j: int, r0: int, c0: int,
 
 @wp.func
 def add_joint_gk(j: int, b: int, na: int, nb: int, q0: int, nq: int, slot_ab: int, slot_ba: int,
-                 tan_in: wp.array2d(dtype=mat66d), gk: wp.array4d(dtype=wp.float64), s: wp.float64,
-                 jdiag: wp.array2d(dtype=mat66d), joffd: wp.array2d(dtype=mat66d), jcol: wp.array3d(dtype=vec6d),
-                 jrow: wp.array3d(dtype=vec6d), jbord: wp.array3d(dtype=wp.float64),
+                 gk: wp.array4d(dtype=wp.float64), s: wp.float64,
                  ediag: wp.array2d(dtype=mat66d), eoffd: wp.array2d(dtype=mat66d), ecol: wp.array3d(dtype=vec6d),
                  erow: wp.array3d(dtype=vec6d), ebord: wp.array3d(dtype=wp.float64)):
-    """s K_g of joint j: local blocks (A: 0-5, B: 6-11, q: 12..) into J (node columns times T) and E."""
+    """s K_g of joint j: local blocks (A: 0-5, B: 6-11, q: 12..) added to E_cfg."""
     for xr in range(2):
         nr = na
         if xr == 1:
@@ -41,15 +39,12 @@ def add_joint_gk(j: int, b: int, na: int, nb: int, q0: int, nq: int, slot_ab: in
                     ncn = nb
                 if ncn >= 0:
                     g = gk_block(gk, b, j, 6 * xr, 6 * yc, s)
-                    gt = g * tan_in[b, ncn]
                     if nr == ncn:
-                        jdiag[nr, b] = jdiag[nr, b] + gt
                         ediag[nr, b] = ediag[nr, b] + g
                     else:
                         slot = slot_ab
                         if xr == 1:
                             slot = slot_ba
-                        joffd[slot, b] = joffd[slot, b] + gt
                         eoffd[slot, b] = eoffd[slot, b] + g
             if q0 >= 0:
                 for k in range(nq):
@@ -58,16 +53,12 @@ def add_joint_gk(j: int, b: int, na: int, nb: int, q0: int, nq: int, slot_ab: in
                     for r in range(6):
                         col[r] = s * gk[b, j, 6 * xr + r, 12 + k]
                         row[r] = s * gk[b, j, 12 + k, 6 * xr + r]
-                    jcol[nr, q0 + k, b] = jcol[nr, q0 + k, b] + col
                     ecol[nr, q0 + k, b] = ecol[nr, q0 + k, b] + col
-                    jrow[nr, q0 + k, b] = jrow[nr, q0 + k, b] + wp.transpose(tan_in[b, nr]) * row
                     erow[nr, q0 + k, b] = erow[nr, q0 + k, b] + row
     if q0 >= 0:
         for k in range(nq):
             for k2 in range(nq):
-                v = s * gk[b, j, 12 + k, 12 + k2]
-                jbord[q0 + k, q0 + k2, b] = jbord[q0 + k, q0 + k2, b] + v
-                ebord[q0 + k, q0 + k2, b] = ebord[q0 + k, q0 + k2, b] + v
+                ebord[q0 + k, q0 + k2, b] = ebord[q0 + k, q0 + k2, b] + s * gk[b, j, 12 + k, 12 + k2]
 
 
 @wp.kernel
@@ -106,40 +97,47 @@ def jw_blocks(
     """dim = batch: J_w and E_cfg blocks (module docstring); joint_slot[j] = offd slots (A rows B cols, B rows A
     cols) of the joint's node pair, joint_q0 its first passive border column (-1: none)."""
     b = wp.tid()
+    # E_cfg = K + s K_g
     for i in range(n_node):
-        jdiag[i, b] = kdiag[i, b] * tan_in[b, i] + gp * cdiag[i, b] + bp * mdiag[i, b]
         ediag[i, b] = kdiag[i, b]
         for z in range(nz):
-            jcol[i, z, b] = kcol[i, z, b]
-            jrow[i, z, b] = wp.transpose(tan_in[b, i]) * krow[i, z, b]
-            if z < njc:
-                jcol[i, z, b] = jcol[i, z, b] + gp * ccol[i, z, b] + bp * mcol[i, z, b]
-                jrow[i, z, b] = jrow[i, z, b] + gp * crow[i, z, b] + bp * mrow[i, z, b]
             ecol[i, z, b] = kcol[i, z, b]
             erow[i, z, b] = krow[i, z, b]
     for e in range(n_aug):
-        na = elem_node[e, 0]
-        nb = elem_node[e, 1]
         if e < n_elem:
-            joffd[2 * e, b] = koffd[2 * e, b] * tan_in[b, nb] + gp * coffd[2 * e, b] + bp * moffd[2 * e, b]
-            joffd[2 * e + 1, b] = koffd[2 * e + 1, b] * tan_in[b, na] + gp * coffd[2 * e + 1, b] \
-                + bp * moffd[2 * e + 1, b]
             eoffd[2 * e, b] = koffd[2 * e, b]
             eoffd[2 * e + 1, b] = koffd[2 * e + 1, b]
         else:
-            joffd[2 * e, b] = mat66d()
-            joffd[2 * e + 1, b] = mat66d()
             eoffd[2 * e, b] = mat66d()
             eoffd[2 * e + 1, b] = mat66d()
     for z1 in range(nz):
         for z2 in range(nz):
-            jbord[z1, z2, b] = kbord[z1, z2, b]
-            if z1 < njc and z2 < njc:
-                jbord[z1, z2, b] = jbord[z1, z2, b] + gp * cbord[z1, z2, b] + bp * mbord[z1, z2, b]
             ebord[z1, z2, b] = kbord[z1, z2, b]
     for j in range(n_joint):
         add_joint_gk(j, b, joint_a[j], joint_b[j], joint_q0[j], joint_nq[j], joint_slot[j, 0], joint_slot[j, 1],
-                     tan_in, gk_in, s, jdiag, joffd, jcol, jrow, jbord, ediag, eoffd, ecol, erow, ebord)
+                     gk_in, s, ediag, eoffd, ecol, erow, ebord)
+    # J_w = E_cfg T (node columns) + (gamma' s C + beta' s M) (dynamic rows x configuration columns)
+    for i in range(n_node):
+        jdiag[i, b] = ediag[i, b] * tan_in[b, i] + (gp * cdiag[i, b] + bp * mdiag[i, b])
+        for z in range(nz):
+            jcol[i, z, b] = ecol[i, z, b]
+            jrow[i, z, b] = wp.transpose(tan_in[b, i]) * erow[i, z, b]
+            if z < njc:
+                jcol[i, z, b] = jcol[i, z, b] + (gp * ccol[i, z, b] + bp * mcol[i, z, b])
+                jrow[i, z, b] = jrow[i, z, b] + (gp * crow[i, z, b] + bp * mrow[i, z, b])
+    for e in range(n_aug):
+        na = elem_node[e, 0]
+        nb = elem_node[e, 1]
+        joffd[2 * e, b] = eoffd[2 * e, b] * tan_in[b, nb]
+        joffd[2 * e + 1, b] = eoffd[2 * e + 1, b] * tan_in[b, na]
+        if e < n_elem:
+            joffd[2 * e, b] = joffd[2 * e, b] + (gp * coffd[2 * e, b] + bp * moffd[2 * e, b])
+            joffd[2 * e + 1, b] = joffd[2 * e + 1, b] + (gp * coffd[2 * e + 1, b] + bp * moffd[2 * e + 1, b])
+    for z1 in range(nz):
+        for z2 in range(nz):
+            jbord[z1, z2, b] = ebord[z1, z2, b]
+            if z1 < njc and z2 < njc:
+                jbord[z1, z2, b] = jbord[z1, z2, b] + (gp * cbord[z1, z2, b] + bp * mbord[z1, z2, b])
 
 
 @wp.func

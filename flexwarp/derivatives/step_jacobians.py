@@ -34,6 +34,7 @@ from flexwarp.solver.options import SolverOptions, alpha_coefficients
 from flexwarp.solver.workspace import Workspace, block_array
 
 GK_EPS = 1e-3  # step of the 4th-order central difference of the joint forces (truncation ~ eps^4)
+REFINE = 2  # iterative-refinement steps of the structured solves
 
 
 class StepCoefficients:
@@ -186,11 +187,20 @@ class BlockStepLinearization(StepLinearization):
         out[:, 2 * nq : 3 * nq] = mv([("M", nu, 1, 1, 0)])[:, :nq]
         return out
 
+    def _refined(self, r, t):
+        """Structured solve plus one step of iterative refinement (x += J^-1 (r - J x)): the block elimination
+        pivots only inside the 6x6 blocks, the refinement brings it to the dense LU's round-off."""
+        r = np.asarray(r, float)
+        x = self.ops.solve(r, transpose=t)
+        for _ in range(REFINE):
+            x = x + self.ops.solve(r - self.ops.matvec([("J", x, int(t), 0, 0)]), transpose=t)
+        return x
+
     def solve(self, r):
-        return self.ops.solve(np.asarray(r, float))
+        return self._refined(r, False)
 
     def solve_t(self, r):
-        return self.ops.solve(np.asarray(r, float), transpose=True)
+        return self._refined(r, True)
 
 
 class StepJacobians:
