@@ -1,8 +1,9 @@
 """Structured elimination of kernels.linear_solvers (leaves first along the beam forest, dense bordered LU, back
-substitution) for k right-hand sides and for the matrix or its transpose, without destroying the blocks (they are
-copied to scratch): the transposed blocks are read in place (diag^T; A^T_ip = (A_pi)^T from the swapped offd slot;
-cpl_col <-> cpl_row; border^T). Used by the step derivatives (flexwarp.derivatives.structured). One thread per
-instance; the border columns each node can fill come from the same elimination plan."""
+substitution) split into a factorisation (structured_factor, once per matrix and direction) and solves with k
+right-hand sides (structured_solve_factored, one thread per instance and right-hand side), for the matrix or its
+transpose, without destroying the blocks (the factors go to their own arrays). The transposed blocks are read in
+place: diag^T; A^T_ip = (A_pi)^T from the swapped offd slot; cpl_col <-> cpl_row; border^T. Used by the step
+derivatives (flexwarp.derivatives.block_ops); the border columns each node can fill come from the same plan."""
 import warp as wp
 
 from flexwarp.kernels.codes import Status
@@ -18,10 +19,8 @@ def read_x6(x: wp.array3d(dtype=wp.float64), b: int, i0: int, c: int):
 
 
 @wp.func
-def border_lu(a: wp.array3d(dtype=wp.float64), x: wp.array3d(dtype=wp.float64), b: int, n: int, x0: int,
-              nrhs: int):
-    """Gaussian elimination with partial pivoting of a[:, :, b] (n x n, destroyed) with the right-hand sides
-    x[b, x0 : x0 + n, :nrhs] (overwritten by the solution); returns 0 if singular."""
+def border_factor(a: wp.array3d(dtype=wp.float64), piv: wp.array2d(dtype=int), b: int, n: int):
+    """In-place LU with partial pivoting of a[:, :, b]: piv[k, b] = the row swapped with k; 0 if singular."""
     for k in range(n):
         p = int(k)
         best = wp.abs(a[k, k, b])
@@ -29,6 +28,7 @@ def border_lu(a: wp.array3d(dtype=wp.float64), x: wp.array3d(dtype=wp.float64), 
             if wp.abs(a[i, k, b]) > best:
                 best = wp.abs(a[i, k, b])
                 p = i
+        piv[k, b] = p
         if not (best > wp.float64(0.0)) or not wp.isfinite(best):
             return 0
         if p != k:
@@ -36,31 +36,17 @@ def border_lu(a: wp.array3d(dtype=wp.float64), x: wp.array3d(dtype=wp.float64), 
                 t = a[k, j, b]
                 a[k, j, b] = a[p, j, b]
                 a[p, j, b] = t
-            for r in range(nrhs):
-                t = x[b, x0 + k, r]
-                x[b, x0 + k, r] = x[b, x0 + p, r]
-                x[b, x0 + p, r] = t
-        piv = wp.float64(1.0) / a[k, k, b]
         for i in range(k + 1, n):
-            f = a[i, k, b] * piv
+            f = a[i, k, b] / a[k, k, b]
+            a[i, k, b] = f
             if f != wp.float64(0.0):
                 for j in range(k + 1, n):
                     a[i, j, b] = a[i, j, b] - f * a[k, j, b]
-                for r in range(nrhs):
-                    x[b, x0 + i, r] = x[b, x0 + i, r] - f * x[b, x0 + k, r]
-    for kk in range(n):
-        k = n - 1 - kk
-        piv = wp.float64(1.0) / a[k, k, b]
-        for r in range(nrhs):
-            acc = x[b, x0 + k, r]
-            for j in range(k + 1, n):
-                acc = acc - a[k, j, b] * x[b, x0 + j, r]
-            x[b, x0 + k, r] = acc * piv
     return 1
 
 
 @wp.kernel
-def structured_solve_multi(
+def structured_factor(
     # Model (elimination plan):
     elim_order: wp.array(dtype=int),
     elim_parent: wp.array(dtype=int),
@@ -70,23 +56,19 @@ def structured_solve_multi(
     elim_cols: wp.array2d(dtype=int),
     n_node: int,
     nz: int,
-    nrhs: int,
     transpose: int,
     # Data in:
     diag: wp.array2d(dtype=mat66d), offd: wp.array2d(dtype=mat66d), cpl_col: wp.array3d(dtype=vec6d),
     cpl_row: wp.array3d(dtype=vec6d), border: wp.array3d(dtype=wp.float64),
-    rhs_in: wp.array3d(dtype=wp.float64),
-    # Scratch:
+    # Data out (the factors):
     dg: wp.array2d(dtype=mat66d), cc: wp.array3d(dtype=vec6d), cr: wp.array3d(dtype=vec6d),
-    bd: wp.array3d(dtype=wp.float64), lmat: wp.array2d(dtype=mat66d), gv: wp.array3d(dtype=vec6d),
-    gm: wp.array3d(dtype=vec6d),
-    # Data out:
-    sol_out: wp.array3d(dtype=wp.float64),
+    bd: wp.array3d(dtype=wp.float64), lmat: wp.array2d(dtype=mat66d), gm: wp.array3d(dtype=vec6d),
+    piv: wp.array2d(dtype=int), apis: wp.array2d(dtype=mat66d),
     status_out: wp.array(dtype=int),
 ):
-    """dim = batch: sol[b] = A^-1 rhs[b] (transpose = 1: A^-T rhs), rhs and sol (B, n, nrhs)."""
+    """dim = batch: the elimination of structured_solve_multi without right-hand sides: dg[i] = A_ii^-1 (after
+    the updates), lmat, gm, the updated row couplings cr, A_pi (apis) and the border's LU with row pivots piv."""
     b = wp.tid()
-    c0 = 6 * n_node
     status_out[b] = wp.static(Status.OK.value)
     for i in range(n_node):
         d = diag[i, b]
@@ -100,11 +82,7 @@ def structured_solve_multi(
             else:
                 cc[i, z, b] = cpl_col[i, z, b]
                 cr[i, z, b] = cpl_row[i, z, b]
-        for r in range(nrhs):
-            gv[i, r, b] = read_x6(rhs_in, b, 6 * i, r)
     for z1 in range(nz):
-        for r in range(nrhs):
-            sol_out[b, c0 + z1, r] = rhs_in[b, c0 + z1, r]
         for z2 in range(nz):
             if transpose == 1:
                 bd[z1, z2, b] = border[z2, z1, b]
@@ -117,8 +95,7 @@ def structured_solve_multi(
         if ok == 0:
             status_out[b] = wp.static(Status.SINGULAR.value)
             return
-        for r in range(nrhs):
-            gv[i, r, b] = ainv * gv[i, r, b]
+        dg[i, b] = ainv
         ncol = elim_ncols[i]
         for zi in range(ncol):
             z = elim_cols[i, zi]
@@ -129,11 +106,10 @@ def structured_solve_multi(
             if transpose == 1:
                 a_ip = wp.transpose(offd[elim_pi[i], b])
                 a_pi = wp.transpose(offd[elim_ip[i], b])
+            apis[i, b] = a_pi
             li = ainv * a_ip
             lmat[i, b] = li
             dg[p, b] = dg[p, b] - a_pi * li
-            for r in range(nrhs):
-                gv[p, r, b] = gv[p, r, b] - a_pi * gv[i, r, b]
             lt = wp.transpose(li)
             for zi in range(ncol):
                 z = elim_cols[i, zi]
@@ -142,24 +118,75 @@ def structured_solve_multi(
         for zi1 in range(ncol):
             z1 = elim_cols[i, zi1]
             crow = cr[i, z1, b]
-            for r in range(nrhs):
-                sol_out[b, c0 + z1, r] = sol_out[b, c0 + z1, r] - wp.dot(crow, gv[i, r, b])
             for zi2 in range(ncol):
                 z2 = elim_cols[i, zi2]
                 bd[z1, z2, b] = bd[z1, z2, b] - wp.dot(crow, gm[i, z2, b])
     if nz > 0:
-        if border_lu(bd, sol_out, b, nz, c0, nrhs) == 0:
+        if border_factor(bd, piv, b, nz) == 0:
             status_out[b] = wp.static(Status.SINGULAR.value)
-            return
+
+
+@wp.kernel
+def structured_solve_factored(
+    # Model (elimination plan):
+    elim_order: wp.array(dtype=int),
+    elim_parent: wp.array(dtype=int),
+    elim_ncols: wp.array(dtype=int),
+    elim_cols: wp.array2d(dtype=int),
+    n_node: int,
+    nz: int,
+    # Data in (structured_factor):
+    dg: wp.array2d(dtype=mat66d), cr: wp.array3d(dtype=vec6d), bd: wp.array3d(dtype=wp.float64),
+    lmat: wp.array2d(dtype=mat66d), gm: wp.array3d(dtype=vec6d), piv: wp.array2d(dtype=int),
+    apis: wp.array2d(dtype=mat66d), status_in: wp.array(dtype=int),
+    rhs_in: wp.array3d(dtype=wp.float64),
+    # Scratch:
+    gv: wp.array3d(dtype=vec6d),
+    # Data out:
+    sol_out: wp.array3d(dtype=wp.float64),
+):
+    """dim = (batch, k): sol[b, :, r] = A^-1 rhs[b, :, r] (or A^-T) with the factors of structured_factor."""
+    b, r = wp.tid()
+    if status_in[b] != wp.static(Status.OK.value):
+        return
+    c0 = 6 * n_node
+    for i in range(n_node):
+        gv[i, r, b] = read_x6(rhs_in, b, 6 * i, r)
+    for z in range(nz):
+        sol_out[b, c0 + z, r] = rhs_in[b, c0 + z, r]
+    for k in range(n_node):
+        i = elim_order[k]
+        p = elim_parent[i]
+        g = dg[i, b] * gv[i, r, b]
+        gv[i, r, b] = g
+        if p >= 0:
+            gv[p, r, b] = gv[p, r, b] - apis[i, b] * g
+        for zi in range(elim_ncols[i]):
+            z = elim_cols[i, zi]
+            sol_out[b, c0 + z, r] = sol_out[b, c0 + z, r] - wp.dot(cr[i, z, b], g)
+    for k in range(nz):  # P x (rows swapped in the factor's order), then L y = P x, then U z = y
+        p = piv[k, b]
+        if p != k:
+            t = sol_out[b, c0 + k, r]
+            sol_out[b, c0 + k, r] = sol_out[b, c0 + p, r]
+            sol_out[b, c0 + p, r] = t
+    for k in range(nz):
+        for i in range(k + 1, nz):
+            sol_out[b, c0 + i, r] = sol_out[b, c0 + i, r] - bd[i, k, b] * sol_out[b, c0 + k, r]
+    for kk in range(nz):
+        k = nz - 1 - kk
+        acc = sol_out[b, c0 + k, r]
+        for j in range(k + 1, nz):
+            acc = acc - bd[k, j, b] * sol_out[b, c0 + j, r]
+        sol_out[b, c0 + k, r] = acc / bd[k, k, b]
     for kk in range(n_node):
         ni = elim_order[n_node - 1 - kk]
         np_ = elim_parent[ni]
-        for r in range(nrhs):
-            x = gv[ni, r, b]
-            if np_ >= 0:
-                x = x - lmat[ni, b] * read_x6(sol_out, b, 6 * np_, r)
-            for zk in range(elim_ncols[ni]):
-                zb = elim_cols[ni, zk]
-                x = x - gm[ni, zb, b] * sol_out[b, c0 + zb, r]
-            for c in range(6):
-                sol_out[b, 6 * ni + c, r] = x[c]
+        x = gv[ni, r, b]
+        if np_ >= 0:
+            x = x - lmat[ni, b] * read_x6(sol_out, b, 6 * np_, r)
+        for zk in range(elim_ncols[ni]):
+            zb = elim_cols[ni, zk]
+            x = x - gm[ni, zb, b] * sol_out[b, c0 + zb, r]
+        for c in range(6):
+            sol_out[b, 6 * ni + c, r] = x[c]

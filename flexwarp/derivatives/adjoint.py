@@ -40,6 +40,7 @@ def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None, s0=None):
     if gy.shape != (m.batch, n_steps, rollout.n_outputs):
         raise InputError(f"gy must have shape {(m.batch, n_steps, rollout.n_outputs)}, got {gy.shape}")
     nq, xp = m.nq, rollout.jac.xp
+    rollout.jac.invalidate()
     mu = np.zeros((m.batch, state_size(m), 1)) if mu_final is None else np.asarray(mu_final, float)[:, :, None]
     mu = xp.asarray(mu)
     gu = np.zeros_like(tape.inputs)

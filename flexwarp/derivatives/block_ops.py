@@ -71,13 +71,7 @@ class DeviceBlockOps:
         dtypes = [getattr(ws, k).dtype for k in BLOCK_NAMES]
         self.jset = [block_array(s, d, dev) for s, d in zip(shapes, dtypes)]
         self.eset = [block_array(s, d, dev) for s, d in zip(shapes, dtypes)]
-        zz = max(self.nz, 1)
-        self.scratch = [block_array((nn, b), mat66d, dev), block_array((nn, zz, b), vec6d, dev),
-                        block_array((nn, zz, b), vec6d, dev), block_array((zz, zz, b), wp.float64, dev),
-                        block_array((nn, b), mat66d, dev)]
-        self.gm = block_array((nn, zz, b), vec6d, dev)
-        self._gv = {}
-        self.status = wp.zeros(b, dtype=int, device=dev)
+        self._gv, self._fac, self._factored = {}, {}, set()
 
     def launch_build(self, tan, gk, gamma_p, beta_p, s):
         """J_w and E_cfg blocks from the saved K, C, M blocks (in the step's graph)."""
@@ -104,21 +98,43 @@ class DeviceBlockOps:
                               *self._set(nm), xa], outputs=[y], device=self.dev)
         return y.numpy()
 
+    def new_step(self):
+        """The blocks were rebuilt: factors are stale."""
+        self._factored = set()
+
+    def _factors(self, t):
+        if t not in self._fac:
+            b, nn, zz, dev = self.model.batch, self.nn, max(self.nz, 1), self.dev
+            self._fac[t] = [block_array((nn, b), mat66d, dev), block_array((nn, zz, b), vec6d, dev),
+                            block_array((nn, zz, b), vec6d, dev), block_array((zz, zz, b), wp.float64, dev),
+                            block_array((nn, b), mat66d, dev), block_array((nn, zz, b), vec6d, dev),
+                            block_array((zz, b), int, dev), block_array((nn, b), mat66d, dev),
+                            wp.zeros(b, dtype=int, device=dev)]
+        f = self._fac[t]
+        if t not in self._factored:
+            p = self.plan
+            wp.launch(bs.structured_factor, dim=self.model.batch,
+                      inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], self.nn, self.nz,
+                              int(t), *self.jset], outputs=f, device=self.dev)
+            if np.any(f[8].numpy() != Status.OK):
+                raise np.linalg.LinAlgError("singular step iteration matrix in the structured solve")
+            self._factored.add(t)
+        return f
+
     def solve(self, x, transpose=False):
+        """A^-1 x (A^-T x) for x (B, n, k): factored once per step and direction (structured_factor), then one
+        thread per instance and right-hand side."""
         b, _, k = x.shape
+        t = bool(transpose)
+        f = self._factors(t)
         if k not in self._gv:
             self._gv[k] = block_array((self.nn, k, b), vec6d, self.dev)
         p = self.plan
         xa = wp.array(np.ascontiguousarray(x), dtype=wp.float64, device=self.dev)
         sol = wp.zeros(x.shape, dtype=wp.float64, device=self.dev)
-        sc = self.scratch
-        wp.launch(bs.structured_solve_multi, dim=b,
-                  inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], self.nn, self.nz, k,
-                          int(transpose), *self.jset, xa, sc[0], sc[1], sc[2], sc[3], sc[4], self._gv[k], self.gm],
-                  outputs=[sol, self.status], device=self.dev)
-        st = self.status.numpy()
-        if np.any(st != Status.OK):
-            raise np.linalg.LinAlgError("singular step iteration matrix in the structured solve")
+        wp.launch(bs.structured_solve_factored, dim=(b, k),
+                  inputs=[p["order"], p["parent"], p["ncols"], p["cols"], self.nn, self.nz, f[0], f[2], f[3], f[4],
+                          f[5], f[6], f[7], f[8], xa, self._gv[k]], outputs=[sol], device=self.dev)
         return sol.numpy()
 
     cross = ()

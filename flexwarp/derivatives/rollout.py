@@ -107,6 +107,7 @@ class Rollout:
         b, p = self.model.batch, self.n_params
         theta = np.zeros((b, p)) if theta is None else np.broadcast_to(np.asarray(theta, float), (b, p)).copy()
         self.pset.set(theta)
+        self.jac.invalidate()
         self.work.assign(state)
         init_rec = None
         if self.initialize:
@@ -161,6 +162,7 @@ class Rollout:
         if tape.records is not None:
             return tape.records[start : start + tape.every]
         self.pset.set(tape.theta)
+        self.jac.invalidate()
         self.work.from_numpy(tape.checkpoints[start])
         base = tape.initial
         stop = min(start + tape.every, tape.inputs.shape[1])

@@ -235,6 +235,7 @@ class StepJacobians:
         self.use_graphs = options.use_graphs
         self._graph = None
         self._gk_maps = self._joint_index_maps()
+        self._mass_valid = False
         self._setup_blocks()
 
     def _setup_blocks(self):
@@ -268,6 +269,17 @@ class StepJacobians:
             raise InputError("the block path needs the NumPy backend and beam elements without cycles")
         self.structured = bool(on)
         self._graph = None
+        self.invalidate()
+
+    def invalidate(self):
+        """Marks the cached s M blocks stale (a new run or parameter values). With lumped inertia s M = s dR/dvdot
+        is the constant node mass (kernels.nodes), so the block path assembles it once per run."""
+        self._mass_valid = False
+
+    def _mass_blocks(self):
+        if self.structured and not self._mass_valid:
+            self._assemble(self.model, 0.0, 0.0, self.coef.s, 0.0, self.coef.h, blk_out=self.blk[1])
+            self._mass_valid = True
 
     def _joint_index_maps(self):
         """Per joint: (local rows, global rows, local cols, global cols) of its geometric-stiffness block."""
@@ -324,7 +336,8 @@ class StepJacobians:
         self._assemble(m, s, s, 0.0, 0.0, h, self.mats[0], self.res[0], blk_out=blk[0])
         # with res = k = 0 the dynamic rows x velocity columns hold only s M (resp. s C, joint damping included):
         # the joint blocks (B, B^T, B_q) lie in the constraint rows and multiplier columns
-        self._assemble(m, 0.0, 0.0, s, 0.0, h, self.mats[1], blk_out=blk[1])
+        if not self.structured:  # the block path keeps s M from _mass_blocks
+            self._assemble(m, 0.0, 0.0, s, 0.0, h, self.mats[1])
         self._assemble(m, 0.0, 0.0, 0.0, s, h, self.mats[2], blk_out=blk[2])
         for k, mk in enumerate(self.params.shifted_models() if self.params is not None else []):
             self._assemble(mk, s, s, 0.0, 0.0, h, res_out=self.res[k + 1])
@@ -371,6 +384,7 @@ class StepJacobians:
         m, c, xp = self.model, self.coef, self.xp
         nq = m.nq
         self._load(rec)
+        self._mass_blocks()
         self._run_launches()
         if self.structured:
             lin, bq, gk = self._block_linearization()
@@ -401,6 +415,7 @@ class StepJacobians:
         else:
             gk, bq = np.zeros((m.batch, 0, sk.NLOC, sk.NLOC)), np.zeros((m.batch, 0, 6, 3))
         if self.dev_ops is not None:
+            self.dev_ops.new_step()
             return BlockStepLinearization(c, nn, m.nq, m.n, self.dev_ops, tan, ad), bq, gk
         kb, mb, cb = host_sets(self.blk, nn, ne, nz, len(self._elem_node) - ne)
         jb = iteration_blocks(kb, cb, mb, tan, float(c.gamma_p), float(c.beta_p), m.n_jcoord, self._elem_node)
