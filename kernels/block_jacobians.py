@@ -151,27 +151,13 @@ def add_x6(y: wp.array3d(dtype=wp.float64), b: int, i0: int, c: int, v: vec6d):
         y[b, i0 + r, c] = y[b, i0 + r, c] + v[r]
 
 
-@wp.kernel
-def block_matvec(
-    # Model:
-    elem_node: wp.array2d(dtype=int),
-    n_node: int,
-    n_aug: int,
-    nz: int,
-    njc: int,
-    transpose: int,
-    col_cfg: int,
-    row_dyn: int,
-    # Data in:
-    diag: wp.array2d(dtype=mat66d), offd: wp.array2d(dtype=mat66d), cpl_col: wp.array3d(dtype=vec6d),
-    cpl_row: wp.array3d(dtype=vec6d), border: wp.array3d(dtype=wp.float64),
-    x_in: wp.array3d(dtype=wp.float64),
-    # Data out (accumulated):
-    y_out: wp.array3d(dtype=wp.float64),
-):
-    """dim = (batch, k): y += A x (transpose = 1: A^T x) for the block matrix A; col_cfg: the border entries
-    z >= njc of x (multipliers) read as 0; row_dyn: the border rows z >= njc of y left alone."""
-    b, c = wp.tid()
+@wp.func
+def matvec_col(elem_node: wp.array2d(dtype=int), n_node: int, n_aug: int, nz: int, njc: int, transpose: int,
+               col_cfg: int, row_dyn: int, diag: wp.array2d(dtype=mat66d), offd: wp.array2d(dtype=mat66d),
+               cpl_col: wp.array3d(dtype=vec6d), cpl_row: wp.array3d(dtype=vec6d),
+               border: wp.array3d(dtype=wp.float64), x_in: wp.array3d(dtype=wp.float64),
+               y_out: wp.array3d(dtype=wp.float64), b: int, c: int):
+    """y[b, :, c] += A x[b, :, c] (block_matvec)."""
     c0 = 6 * n_node
     for i in range(n_node):
         d = diag[i, b]
@@ -209,3 +195,28 @@ def block_matvec(
                         a = border[z2, z1, b]
                     acc = acc + a * x_in[b, c0 + z2, c]
             y_out[b, c0 + z1, c] = y_out[b, c0 + z1, c] + acc
+
+
+@wp.kernel
+def block_matvec(
+    # Model:
+    elem_node: wp.array2d(dtype=int),
+    n_node: int,
+    n_aug: int,
+    nz: int,
+    njc: int,
+    transpose: int,
+    col_cfg: int,
+    row_dyn: int,
+    # Data in:
+    diag: wp.array2d(dtype=mat66d), offd: wp.array2d(dtype=mat66d), cpl_col: wp.array3d(dtype=vec6d),
+    cpl_row: wp.array3d(dtype=vec6d), border: wp.array3d(dtype=wp.float64),
+    x_in: wp.array3d(dtype=wp.float64),
+    # Data out (accumulated):
+    y_out: wp.array3d(dtype=wp.float64),
+):
+    """dim = (batch, k): y += A x (transpose = 1: A^T x) for the block matrix A; col_cfg: the border entries
+    z >= njc of x (multipliers) read as 0; row_dyn: the border rows z >= njc of y left alone."""
+    b, c = wp.tid()
+    matvec_col(elem_node, n_node, n_aug, nz, njc, transpose, col_cfg, row_dyn, diag, offd, cpl_col, cpl_row, border,
+               x_in, y_out, b, c)

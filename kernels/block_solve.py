@@ -6,6 +6,7 @@ place: diag^T; A^T_ip = (A_pi)^T from the swapped offd slot; cpl_col <-> cpl_row
 derivatives (flexwarp.derivatives.block_ops); the border columns each node can fill come from the same plan."""
 import warp as wp
 
+from flexwarp.kernels.block_jacobians import matvec_col
 from flexwarp.kernels.codes import Status
 from flexwarp.kernels.lie import mat66d, vec6d
 from flexwarp.kernels.linear_solvers import inverse6
@@ -126,29 +127,14 @@ def structured_factor(
             status_out[b] = wp.static(Status.SINGULAR.value)
 
 
-@wp.kernel
-def structured_solve_factored(
-    # Model (elimination plan):
-    elim_order: wp.array(dtype=int),
-    elim_parent: wp.array(dtype=int),
-    elim_ncols: wp.array(dtype=int),
-    elim_cols: wp.array2d(dtype=int),
-    n_node: int,
-    nz: int,
-    # Data in (structured_factor):
-    dg: wp.array2d(dtype=mat66d), cr: wp.array3d(dtype=vec6d), bd: wp.array3d(dtype=wp.float64),
-    lmat: wp.array2d(dtype=mat66d), gm: wp.array3d(dtype=vec6d), piv: wp.array2d(dtype=int),
-    apis: wp.array2d(dtype=mat66d), status_in: wp.array(dtype=int),
-    rhs_in: wp.array3d(dtype=wp.float64),
-    # Scratch:
-    gv: wp.array3d(dtype=vec6d),
-    # Data out:
-    sol_out: wp.array3d(dtype=wp.float64),
-):
-    """dim = (batch, k): sol[b, :, r] = A^-1 rhs[b, :, r] (or A^-T) with the factors of structured_factor."""
-    b, r = wp.tid()
-    if status_in[b] != wp.static(Status.OK.value):
-        return
+@wp.func
+def solve_col(elim_order: wp.array(dtype=int), elim_parent: wp.array(dtype=int), elim_ncols: wp.array(dtype=int),
+              elim_cols: wp.array2d(dtype=int), n_node: int, nz: int,
+              dg: wp.array2d(dtype=mat66d), cr: wp.array3d(dtype=vec6d), bd: wp.array3d(dtype=wp.float64),
+              lmat: wp.array2d(dtype=mat66d), gm: wp.array3d(dtype=vec6d), piv: wp.array2d(dtype=int),
+              apis: wp.array2d(dtype=mat66d), rhs_in: wp.array3d(dtype=wp.float64), gv: wp.array3d(dtype=vec6d),
+              sol_out: wp.array3d(dtype=wp.float64), b: int, r: int):
+    """sol[b, :, r] = A^-1 rhs[b, :, r] (or A^-T) with the factors of structured_factor."""
     c0 = 6 * n_node
     for i in range(n_node):
         gv[i, r, b] = read_x6(rhs_in, b, 6 * i, r)
@@ -190,3 +176,49 @@ def structured_solve_factored(
             x = x - gm[ni, zb, b] * sol_out[b, c0 + zb, r]
         for c in range(6):
             sol_out[b, 6 * ni + c, r] = x[c]
+
+
+@wp.kernel
+def refined_solve(
+    # Model (elimination plan, matrix pattern):
+    elim_order: wp.array(dtype=int),
+    elim_parent: wp.array(dtype=int),
+    elim_ncols: wp.array(dtype=int),
+    elim_cols: wp.array2d(dtype=int),
+    elem_node: wp.array2d(dtype=int),
+    n_node: int,
+    n_aug: int,
+    nz: int,
+    transpose: int,
+    n_refine: int,
+    # Data in (structured_factor of the blocks below):
+    dg: wp.array2d(dtype=mat66d), cr: wp.array3d(dtype=vec6d), bd: wp.array3d(dtype=wp.float64),
+    lmat: wp.array2d(dtype=mat66d), gm: wp.array3d(dtype=vec6d), piv: wp.array2d(dtype=int),
+    apis: wp.array2d(dtype=mat66d), status_in: wp.array(dtype=int),
+    diag: wp.array2d(dtype=mat66d), offd: wp.array2d(dtype=mat66d), cpl_col: wp.array3d(dtype=vec6d),
+    cpl_row: wp.array3d(dtype=vec6d), border: wp.array3d(dtype=wp.float64),
+    rhs_in: wp.array3d(dtype=wp.float64),
+    # Scratch:
+    gv: wp.array3d(dtype=vec6d), res: wp.array3d(dtype=wp.float64), dx: wp.array3d(dtype=wp.float64),
+    # Data out:
+    sol_out: wp.array3d(dtype=wp.float64),
+):
+    """dim = (batch, k): sol = A^-1 rhs (transpose: A^-T rhs) by the factored elimination, then n_refine steps of
+    iterative refinement sol += A^-1 (rhs - A sol) (the elimination pivots only inside the 6x6 blocks)."""
+    b, r = wp.tid()
+    if status_in[b] != wp.static(Status.OK.value):
+        return
+    n = 6 * n_node + nz
+    solve_col(elim_order, elim_parent, elim_ncols, elim_cols, n_node, nz, dg, cr, bd, lmat, gm, piv, apis, rhs_in,
+              gv, sol_out, b, r)
+    for _it in range(n_refine):
+        for i in range(n):
+            res[b, i, r] = wp.float64(0.0)
+        matvec_col(elem_node, n_node, n_aug, nz, 0, transpose, 0, 0, diag, offd, cpl_col, cpl_row, border,
+                   sol_out, res, b, r)
+        for i in range(n):
+            res[b, i, r] = rhs_in[b, i, r] - res[b, i, r]
+        solve_col(elim_order, elim_parent, elim_ncols, elim_cols, n_node, nz, dg, cr, bd, lmat, gm, piv, apis, res,
+                  gv, dx, b, r)
+        for i in range(n):
+            sol_out[b, i, r] = sol_out[b, i, r] + dx[b, i, r]

@@ -33,8 +33,13 @@ class HostBlockOps:
         """sum of A x over terms (name, x (B, n, k), transpose, col_cfg, row_dyn)."""
         return sum(self.alg.matvec(self._get(nm, t), x, bool(c), bool(r)) for nm, x, t, c, r in terms)
 
-    def solve(self, x, transpose=False):
-        return self.alg.solve(self._get("J", transpose), x)
+    def solve(self, x, transpose=False, refine=0):
+        """A^-1 x (A^-T x), with `refine` steps of iterative refinement."""
+        a = self._get("J", transpose)
+        sol = self.alg.solve(a, x)
+        for _ in range(refine):
+            sol = sol + self.alg.solve(a, x - self.alg.matvec(a, sol))
+        return sol
 
     @property
     def cross(self):
@@ -71,7 +76,7 @@ class DeviceBlockOps:
         dtypes = [getattr(ws, k).dtype for k in BLOCK_NAMES]
         self.jset = [block_array(s, d, dev) for s, d in zip(shapes, dtypes)]
         self.eset = [block_array(s, d, dev) for s, d in zip(shapes, dtypes)]
-        self._gv, self._fac, self._factored = {}, {}, set()
+        self._gv, self._fac, self._factored, self._bufs = {}, {}, set(), {}
 
     def launch_build(self, tan, gk, gamma_p, beta_p, s):
         """J_w and E_cfg blocks from the saved K, C, M blocks (in the step's graph)."""
@@ -89,14 +94,27 @@ class DeviceBlockOps:
     def matvec(self, terms):
         """sum of A x over terms (name, x (B, n, k), transpose, col_cfg, row_dyn)."""
         shape = terms[0][1].shape
-        y = wp.zeros(shape, dtype=wp.float64, device=self.dev)
+        y = self._buffer("y", shape)
+        y.zero_()
         for nm, x, t, c, r in terms:
-            xa = wp.array(np.ascontiguousarray(x), dtype=wp.float64, device=self.dev)
+            xa = self._upload(x)
             wp.launch(bk.block_matvec, dim=(shape[0], shape[2]),
                       inputs=[self.elem_node, self.nn, self.n_aug if nm in "JE" else self.model.n_elem, self.nz,
                               self.njc, int(t), int(c), int(r),
                               *self._set(nm), xa], outputs=[y], device=self.dev)
-        return y.numpy()
+        return y.numpy().copy()
+
+    def _buffer(self, tag, shape):
+        """A device array kept for reuse (vectors cross to and from the host through these)."""
+        key = (tag, tuple(shape))
+        if key not in self._bufs:
+            self._bufs[key] = wp.zeros(shape, dtype=wp.float64, device=self.dev)
+        return self._bufs[key]
+
+    def _upload(self, x):
+        xa = self._buffer("x", x.shape)
+        xa.assign(np.ascontiguousarray(x, dtype=np.float64))
+        return xa
 
     def new_step(self):
         """The blocks were rebuilt: factors are stale."""
@@ -121,21 +139,23 @@ class DeviceBlockOps:
             self._factored.add(t)
         return f
 
-    def solve(self, x, transpose=False):
+    def solve(self, x, transpose=False, refine=0):
         """A^-1 x (A^-T x) for x (B, n, k): factored once per step and direction (structured_factor), then one
-        thread per instance and right-hand side."""
+        thread per instance and right-hand side, with `refine` steps of iterative refinement (refined_solve)."""
         b, _, k = x.shape
         t = bool(transpose)
         f = self._factors(t)
         if k not in self._gv:
             self._gv[k] = block_array((self.nn, k, b), vec6d, self.dev)
         p = self.plan
-        xa = wp.array(np.ascontiguousarray(x), dtype=wp.float64, device=self.dev)
-        sol = wp.zeros(x.shape, dtype=wp.float64, device=self.dev)
-        wp.launch(bs.structured_solve_factored, dim=(b, k),
-                  inputs=[p["order"], p["parent"], p["ncols"], p["cols"], self.nn, self.nz, f[0], f[2], f[3], f[4],
-                          f[5], f[6], f[7], f[8], xa, self._gv[k]], outputs=[sol], device=self.dev)
-        return sol.numpy()
+        xa = self._upload(x)
+        sol = self._buffer("sol", x.shape)
+        wp.launch(bs.refined_solve, dim=(b, k),
+                  inputs=[p["order"], p["parent"], p["ncols"], p["cols"], self.elem_node, self.nn, self.n_aug, self.nz,
+                          int(t), int(refine), f[0], f[2], f[3], f[4], f[5], f[6], f[7], f[8], *self.jset, xa,
+                          self._gv[k], self._buffer("res", x.shape), self._buffer("dx", x.shape)],
+                  outputs=[sol], device=self.dev)
+        return sol.numpy().copy()
 
     cross = ()
 

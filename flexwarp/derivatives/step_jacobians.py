@@ -188,13 +188,9 @@ class BlockStepLinearization(StepLinearization):
         return out
 
     def _refined(self, r, t):
-        """Structured solve plus one step of iterative refinement (x += J^-1 (r - J x)): the block elimination
+        """Structured solve plus REFINE steps of iterative refinement (x += J^-1 (r - J x)): the block elimination
         pivots only inside the 6x6 blocks, the refinement brings it to the dense LU's round-off."""
-        r = np.asarray(r, float)
-        x = self.ops.solve(r, transpose=t)
-        for _ in range(REFINE):
-            x = x + self.ops.solve(r - self.ops.matvec([("J", x, int(t), 0, 0)]), transpose=t)
-        return x
+        return self.ops.solve(np.asarray(r, float), transpose=t, refine=REFINE)
 
     def solve(self, r):
         return self._refined(r, False)
