@@ -11,6 +11,7 @@ reported apart from the steady-state times.
 
   python bench/bench_gradients.py --device cpu --batches 1,64 --steps 50
   python bench/bench_gradients.py --device cuda:0 --batches 1,4096 --steps 100 --out DIR
+  python bench/bench_gradients.py --device cpu --batches 1,64 --dense     # the dense reference path
 """
 from __future__ import annotations
 
@@ -89,6 +90,9 @@ def case(batch, args, options):
     # adjoint: every step's inputs (elbow force) and P parameters
     ro = Rollout(model, options, outputs=outputs, params=parameters(model, hd, args.params),
                  checkpoint=args.checkpoint)
+    if args.dense:
+        ro.jac.set_structured(False)
+    row["path"] = "block" if ro.jac.structured else "dense"
     warm_s, _ = timed(lambda: vjp(ro, *_run_and_cost(ro, state, cost, WARM_STEPS)))
     grad_s, (gu, gth, _) = timed(lambda: vjp(ro, *_run_and_cost(ro, state, cost, args.steps)), args.repeat)
     row.update(n_inputs=ro.n_inputs, n_params=ro.n_params, gradient_s=grad_s, gradient_warm_s=warm_s,
@@ -96,6 +100,8 @@ def case(batch, args, options):
     sens = {}
     for p in args.sens_params:
         rs = Rollout(model, options, outputs=outputs, params=parameters(model, hd, p))
+        if args.dense:
+            rs.jac.set_structured(False)
         timed(lambda rs=rs: sensitivities(rs, state, steps=WARM_STEPS))
         t, _ = timed(lambda rs=rs: sensitivities(rs, state, steps=args.steps), args.repeat)
         sens[p] = dict(seconds=t, ratio=t / row["forward_s"], target=1 + 0.5 * p)
@@ -113,7 +119,8 @@ def _run_and_cost(ro, state, cost, steps):
 def table(rows, args) -> str:
     head = (f"# Gradient cost / forward cost (issue 14 item 7)\n\ndevice: {device_name(args.device)}; commit "
             f"{git_commit()}; model FF two-link, {args.elements} elements per link, dt {args.dt:g} s, "
-            f"{args.steps} steps, rho_inf 0.5, fastest of {args.repeat} runs; adjoint over every step's inputs and "
+            f"{args.steps} steps, rho_inf 0.5, fastest of {args.repeat} runs; step Jacobians: "
+            f"{rows[0].get('path', 'block')} path; adjoint over every step's inputs and "
             f"{args.params} parameters"
             f"{'' if args.checkpoint is None else f', checkpoint every {args.checkpoint} steps'}\n\n")
     sp = args.sens_params
@@ -141,6 +148,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sens-params", default="1,2,4", help="parameter counts of the forward sensitivities")
     ap.add_argument("--checkpoint", type=int, default=None, help="adjoint checkpoint interval (default: store all)")
     ap.add_argument("--repeat", type=int, default=3, help="timings are the fastest of this many runs")
+    ap.add_argument("--dense", action="store_true", help="time the dense reference path of the step Jacobians "
+                    "instead of the block path (docs/derivatives.md Sec. 5)")
     ap.add_argument("--out", default=OUT_DIR, help="output directory")
     args = ap.parse_args(argv)
     try:

@@ -76,7 +76,7 @@ class DeviceBlockOps:
         dtypes = [getattr(ws, k).dtype for k in BLOCK_NAMES]
         self.jset = [block_array(s, d, dev) for s, d in zip(shapes, dtypes)]
         self.eset = [block_array(s, d, dev) for s, d in zip(shapes, dtypes)]
-        self._gv, self._fac, self._factored, self._bufs = {}, {}, set(), {}
+        self._gv, self._fac, self._factored, self._bufs, self._cmds = {}, {}, set(), {}, {}
 
     def launch_build(self, tan, gk, gamma_p, beta_p, s):
         """J_w and E_cfg blocks from the saved K, C, M blocks (in the step's graph)."""
@@ -98,11 +98,18 @@ class DeviceBlockOps:
         y.zero_()
         for nm, x, t, c, r in terms:
             xa = self._upload(x)
-            wp.launch(bk.block_matvec, dim=(shape[0], shape[2]),
-                      inputs=[self.elem_node, self.nn, self.n_aug if nm in "JE" else self.model.n_elem, self.nz,
-                              self.njc, int(t), int(c), int(r),
-                              *self._set(nm), xa], outputs=[y], device=self.dev)
+            self._launch(("mv", nm, shape, t, c, r), lambda nm=nm, xa=xa, t=t, c=c, r=r: dict(
+                kernel=bk.block_matvec, dim=(shape[0], shape[2]),
+                inputs=[self.elem_node, self.nn, self.n_aug if nm in "JE" else self.model.n_elem, self.nz, self.njc,
+                        int(t), int(c), int(r), *self._set(nm), xa], outputs=[y]))
         return y.numpy().copy()
+
+    def _launch(self, key, spec):
+        """Launches a kernel whose arguments are fixed arrays (buffers reused): packed once, then replayed."""
+        cmd = self._cmds.get(key)
+        if cmd is None:
+            cmd = self._cmds[key] = wp.launch(**spec(), device=self.dev, record_cmd=True)
+        cmd.launch()
 
     def _buffer(self, tag, shape):
         """A device array kept for reuse (vectors cross to and from the host through these)."""
@@ -113,7 +120,7 @@ class DeviceBlockOps:
 
     def _upload(self, x):
         xa = self._buffer("x", x.shape)
-        xa.assign(np.ascontiguousarray(x, dtype=np.float64))
+        put(xa, x)
         return xa
 
     def new_step(self):
@@ -131,9 +138,10 @@ class DeviceBlockOps:
         f = self._fac[t]
         if t not in self._factored:
             p = self.plan
-            wp.launch(bs.structured_factor, dim=self.model.batch,
-                      inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], self.nn, self.nz,
-                              int(t), *self.jset], outputs=f, device=self.dev)
+            self._launch(("factor", t), lambda: dict(
+                kernel=bs.structured_factor, dim=self.model.batch,
+                inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], self.nn, self.nz, int(t),
+                        *self.jset], outputs=f))
             if np.any(f[8].numpy() != Status.OK):
                 raise np.linalg.LinAlgError("singular step iteration matrix in the structured solve")
             self._factored.add(t)
@@ -150,14 +158,26 @@ class DeviceBlockOps:
         p = self.plan
         xa = self._upload(x)
         sol = self._buffer("sol", x.shape)
-        wp.launch(bs.refined_solve, dim=(b, k),
-                  inputs=[p["order"], p["parent"], p["ncols"], p["cols"], self.elem_node, self.nn, self.n_aug, self.nz,
-                          int(t), int(refine), f[0], f[2], f[3], f[4], f[5], f[6], f[7], f[8], *self.jset, xa,
-                          self._gv[k], self._buffer("res", x.shape), self._buffer("dx", x.shape)],
-                  outputs=[sol], device=self.dev)
+        self._launch(("solve", x.shape, t, refine), lambda: dict(
+            kernel=bs.refined_solve, dim=(b, k),
+            inputs=[p["order"], p["parent"], p["ncols"], p["cols"], self.elem_node, self.nn, self.n_aug, self.nz,
+                    int(t), int(refine), f[0], f[2], f[3], f[4], f[5], f[6], f[7], f[8], *self.jset, xa, self._gv[k],
+                    self._buffer("res", x.shape), self._buffer("dx", x.shape)], outputs=[sol]))
         return sol.numpy().copy()
 
     cross = ()
+
+
+def put(arr, x):
+    """arr[...] = x (NumPy) for a Warp array: through its NumPy view on the CPU (no temporary array), else a
+    host-to-device copy."""
+    x = np.asarray(x)
+    if arr.device.is_cpu and arr.is_contiguous:
+        view = arr.numpy()
+        if view.size == x.size:
+            np.copyto(view, x.reshape(view.shape))
+            return
+    arr.assign(np.ascontiguousarray(x))
 
 
 def host_sets(blk, nn, ne, nz, nv):

@@ -23,7 +23,7 @@ import warp as wp
 
 from flexwarp.builder import make_state
 from flexwarp.derivatives.backend import NumpyBackend
-from flexwarp.derivatives.block_ops import DeviceBlockOps, HostBlockOps, host_sets
+from flexwarp.derivatives.block_ops import DeviceBlockOps, HostBlockOps, host_sets, put
 from flexwarp.derivatives.structured import BLOCK_NAMES, BlockAlgebra, add_geometric, block_plan, iteration_blocks
 from flexwarp.errors import InputError
 from flexwarp.kernels import step_derivatives as sk
@@ -222,7 +222,7 @@ class StepJacobians:
         self.gk = wp.zeros((b, max(nj, 1), sk.NLOC, sk.NLOC), dtype=wp.float64, device=dev)
         self.bq = wp.zeros((b, max(nj, 1), 6, 3), dtype=wp.float64, device=dev)
         self.xi = wp.zeros((b, model.nq), dtype=wp.float64, device=dev)
-        self.mats = [wp.zeros((b, model.n, model.n), dtype=wp.float64, device=dev) for _ in range(3)]
+        self.mats = [wp.zeros((b, model.n, model.n), dtype=wp.float64, device=dev)]  # + M, C on the dense path
         n_par = params.count if params is not None else 0
         self.res = [wp.zeros((b, model.n), dtype=wp.float64, device=dev) for _ in range(1 + n_par)]
         lin_cols = inputs.linear_columns()
@@ -249,6 +249,7 @@ class StepJacobians:
         bp = block_plan(m, self._groups, elimination_plan) if self.xp.name == "numpy" else None
         self.structured = bp is not None
         if not self.structured:
+            self._dense_mats()
             return
         self._elem_node, plan, self._slots = bp
         self.alg = BlockAlgebra(self._elem_node, plan, m.n_node, m.n - 6 * m.n_node, m.n_jcoord)
@@ -266,6 +267,14 @@ class StepJacobians:
         self.structured = bool(on)
         self._graph = None
         self.invalidate()
+        if not on:
+            self._dense_mats()
+
+    def _dense_mats(self):
+        """The dense (B, n, n) M and C matrices of the dense path (allocated only there)."""
+        m = self.model
+        while len(self.mats) < 3:
+            self.mats.append(wp.zeros((m.batch, m.n, m.n), dtype=wp.float64, device=m.device))
 
     def invalidate(self):
         """Marks the cached s M blocks stale (a new run or parameter values). With lumped inertia s M = s dR/dvdot
@@ -300,16 +309,16 @@ class StepJacobians:
         for arr, name in ((ws.pose, "pose"), (ws.q, "q"), (ws.v, "v"), (ws.vdot, "vdot"), (ws.lam, "lam"),
                           (st.time, "time"), (st.joint_force, "joint_force"), (st.drive_target, "drive_target"),
                           (st.load_factor, "load_factor")):
-            arr.assign(np.ascontiguousarray(rec[name]))
+            put(arr, rec[name])
         for f in ("tendon_tension", "strain_input"):
             if f in rec:
-                getattr(st, f).assign(np.ascontiguousarray(rec[f]))
+                put(getattr(st, f), rec[f])
         for (f, i, _), su in zip(self.inputs.linear_columns(), self.st_u):
             a = np.array(rec[f] if f in rec else getattr(st, f).numpy(), float)
             a[:, i] += 1.0  # the residual is linear in the input: G(u + e_i) - G(u) = dG/du_i
-            getattr(su, f).assign(a)
+            put(getattr(su, f), a)
         if "xi" in rec:
-            self.xi.assign(np.ascontiguousarray(rec["xi"]))
+            put(self.xi, rec["xi"])
 
     def _assemble(self, model, res, k, m, c, toff, mat_out=None, res_out=None, acc=0, state=None, blk_out=None):
         ws = self.ws
@@ -334,7 +343,7 @@ class StepJacobians:
         # the joint blocks (B, B^T, B_q) lie in the constraint rows and multiplier columns
         if not self.structured:  # the block path keeps s M from _mass_blocks
             self._assemble(m, 0.0, 0.0, s, 0.0, h, self.mats[1])
-        self._assemble(m, 0.0, 0.0, 0.0, s, h, self.mats[2], blk_out=blk[2])
+        self._assemble(m, 0.0, 0.0, 0.0, s, h, None if self.structured else self.mats[2], blk_out=blk[2])
         for k, mk in enumerate(self.params.shifted_models() if self.params is not None else []):
             self._assemble(mk, s, s, 0.0, 0.0, h, res_out=self.res[k + 1])
         for su, ru in zip(self.st_u, self.res_u):
