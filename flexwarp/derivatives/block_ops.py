@@ -57,7 +57,7 @@ class DeviceBlockOps:
         self.elem_node = wp.array(np.asarray(elem_node, np.int32).reshape(-1, 2), dtype=int, device=dev)
         self.plan = {k: wp.array(np.asarray(v, np.int32), dtype=int, device=dev) for k, v in plan.items()}
         nj = max(model.n_joint, 1)
-        ja, jb_, q0, nq, slot = (np.full(nj, -1, np.int32) for _ in range(5))
+        ja, jb_, q0, nq = (np.full(nj, -1, np.int32) for _ in range(4))
         slot = np.zeros((nj, 2), np.int32)
         for j, grp in enumerate(groups):
             nodes = [(i, sl.start // 6) for k, i, sl in grp if k == "n"]
