@@ -15,6 +15,8 @@ One file, one job:
   joints              joint constraints, their gradients and the passive coordinates' rows (Sec. 4.2)
   joint_charts        re-charting of planar and spherical joint coordinates past pi (Sec. 4.2)
   linear_solvers      structured elimination and dense LU of the Newton system
+  block_jacobians     step-derivative blocks J_w, E_cfg from the assembled blocks; block products (derivatives)
+  block_solve         structured elimination factored once, many right-hand sides, transpose, refinement
   generalized_alpha   step kernels of the Lie-group generalized-alpha method (Sec. 5.2)
   statics             static Newton update and held coordinates
   contact             penalty contact with static obstacles, friction, their tangents (Sec. 13)

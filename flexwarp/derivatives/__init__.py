@@ -7,6 +7,8 @@ Linearisation and modes (docs/derivatives.md):
 
 Trajectory sensitivities and adjoint gradients (docs/derivatives_adjoint.md):
   step_jacobians  StepJacobians, StepLinearization: Jacobians of one converged generalized-alpha step
+  structured      block sets of the step matrices, their NumPy elimination (Woodbury for cross blocks), block_plan
+  block_ops       products and structured solves of the step's block matrices on the device (or NumPy)
   parameters      Param, ParamSet: linear parameter directions in stiffness, mass, load and damping arrays
   inputs          InputMap: per-step joint forces and drive targets
   outputs         NodePoint, JointCoord, Velocity: outputs with their tangent Jacobians

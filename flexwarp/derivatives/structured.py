@@ -133,12 +133,6 @@ class BlockAlgebra:
             g[:, i] -= gm[i] @ xz
         return np.concatenate([g.reshape(b, 6 * nn, k), xz], axis=1)
 
-    def dense(self, a: Blocks) -> np.ndarray:
-        """The dense (B, n, n) matrix (tests and inspection)."""
-        b, nn, nz = a.diag.shape[0], self.nn, self.nz
-        n = 6 * nn + nz
-        return self.matvec(a, np.broadcast_to(np.eye(n), (b, n, n)).copy())
-
 
 def iteration_blocks(kb: Blocks, cb: Blocks, mb: Blocks, tan, gamma_p, beta_p, njc, elem_node) -> Blocks:
     """J_w without K_g: K T on the node columns, + gamma' s C + beta' s M on the dynamic rows x configuration
