@@ -23,14 +23,18 @@ import warp as wp
 
 from flexwarp.builder import make_state
 from flexwarp.derivatives.backend import NumpyBackend
+from flexwarp.derivatives.block_ops import DeviceBlockOps, HostBlockOps, host_sets, put
+from flexwarp.derivatives.structured import BLOCK_NAMES, BlockAlgebra, add_geometric, block_plan, iteration_blocks
 from flexwarp.errors import InputError
 from flexwarp.kernels import step_derivatives as sk
 from flexwarp.kernels.lie import mat66d
+from flexwarp.solver.elimination import elimination_plan
 from flexwarp.solver.newton_system import assemble, dense_matrix
 from flexwarp.solver.options import SolverOptions, alpha_coefficients
-from flexwarp.solver.workspace import Workspace
+from flexwarp.solver.workspace import Workspace, block_array
 
 GK_EPS = 1e-3  # step of the 4th-order central difference of the joint forces (truncation ~ eps^4)
+REFINE = 2  # iterative-refinement steps of the structured solves
 
 
 class StepCoefficients:
@@ -132,12 +136,67 @@ class StepLinearization:
         out[:, 2 * nq : 3 * nq] = xp.matmul(xp.mt(self.sm), nu)
         return out
 
+    def solve(self, r):
+        """J_w^{-1} r (r: (B, n, k))."""
+        return self.xp.solve(self.jw, r)
+
+    def solve_t(self, r):
+        """J_w^{-T} r."""
+        return self.xp.solve(self.xp.mt(self.jw), r)
+
     def dense(self):
         """Dense (dG/dx_n (B, n, nx), P (B, nx, nx), Q (B, nx, nq)) for inspection and tests."""
-        b, nx, xp = self.jw.shape[0], 4 * self.nq, self.xp
+        b, nx, xp = self.tan.shape[0], 4 * self.nq, self.xp
         p = self.apply_p(xp.eye(nx, b))
         q = self.apply_q(xp.eye(self.nq, b))
         return xp.to_numpy(self.apply_e(p)), xp.to_numpy(p), xp.to_numpy(q)
+
+
+class BlockStepLinearization(StepLinearization):
+    """StepLinearization kept in the block storage (block_ops.py, structured.py): J_w and E applied and solved
+    blockwise, with the structured elimination for J_w and its transpose; `jw` is formed densely only when asked
+    for (tests). Valid until the next StepJacobians.at (the device blocks are reused)."""
+
+    def __init__(self, coef, nn, nq, n, ops, tan, ad):
+        self.coef, self.nn, self.nq, self.n, self.ops = coef, nn, nq, n, ops
+        self.tan, self.ad, self.g_u, self.g_theta = tan, ad, None, None
+        self.xp = NumpyBackend()
+        self._vel = [[float(x) for x in row] for row in coef.vel]
+        self._qv = [float(x) for x in coef.q_vel]
+
+    @property
+    def jw(self):
+        b = self.tan.shape[0]
+        return self.ops.matvec([("J", np.broadcast_to(np.eye(self.n), (b, self.n, self.n)).copy(), 0, 0, 0)])
+
+    def _pad(self, x):
+        out = np.zeros((x.shape[0], self.n, x.shape[2]))
+        out[:, : self.nq] = x
+        return out
+
+    def apply_e(self, x):
+        nq, pad = self.nq, self._pad
+        return self.ops.matvec([("E", pad(x[:, :nq]), 0, 1, 0), ("C", pad(x[:, nq : 2 * nq]), 0, 1, 1),
+                                ("M", pad(x[:, 2 * nq : 3 * nq]), 0, 1, 1)])
+
+    def apply_e_t(self, nu):
+        nq, mv = self.nq, self.ops.matvec
+        out = np.zeros((nu.shape[0], 4 * nq, nu.shape[2]))
+        out[:, :nq] = mv([("E", nu, 1, 0, 0)])[:, :nq]
+        out[:, nq : 2 * nq] = mv([("C", nu, 1, 1, 0)])[:, :nq]
+        out[:, 2 * nq : 3 * nq] = mv([("M", nu, 1, 1, 0)])[:, :nq]
+        return out
+
+    def _refined(self, r, t):
+        """Structured solve plus REFINE steps of iterative refinement (x += J^-1 (r - J x)): the block elimination
+        pivots only inside the 6x6 blocks, the refinement brings it to the dense LU's round-off."""
+        return self.ops.solve(np.asarray(r, float), transpose=t, refine=REFINE)
+
+    def solve(self, r):
+        return self._refined(r, False)
+
+    def solve_t(self, r):
+        return self._refined(r, True)
 
 
 class StepJacobians:
@@ -163,7 +222,7 @@ class StepJacobians:
         self.gk = wp.zeros((b, max(nj, 1), sk.NLOC, sk.NLOC), dtype=wp.float64, device=dev)
         self.bq = wp.zeros((b, max(nj, 1), 6, 3), dtype=wp.float64, device=dev)
         self.xi = wp.zeros((b, model.nq), dtype=wp.float64, device=dev)
-        self.mats = [wp.zeros((b, model.n, model.n), dtype=wp.float64, device=dev) for _ in range(3)]
+        self.mats = [wp.zeros((b, model.n, model.n), dtype=wp.float64, device=dev)]  # + M, C on the dense path
         n_par = params.count if params is not None else 0
         self.res = [wp.zeros((b, model.n), dtype=wp.float64, device=dev) for _ in range(1 + n_par)]
         lin_cols = inputs.linear_columns()
@@ -172,6 +231,60 @@ class StepJacobians:
         self.use_graphs = options.use_graphs
         self._graph = None
         self._gk_maps = self._joint_index_maps()
+        self._mass_valid = False
+        self._setup_blocks()
+
+    def _setup_blocks(self):
+        """The block path (structured.py) where the NumPy backend is used and the beam graph is a forest; the
+        dense path otherwise (cycles among the beam elements, backend "torch")."""
+        m = self.model
+        jp, jc = m.joint_parent.numpy()[: m.n_joint], m.joint_child.numpy()[: m.n_joint]
+        adr, nco = m.joint_coord_adr.numpy()[: m.n_joint], m.joint_ncoord.numpy()[: m.n_joint]
+        self._groups = []
+        for j in range(m.n_joint):
+            grp = [("n", int(nd), slice(off, off + 6)) for nd, off in ((jp[j], 0), (jc[j], 6)) if nd >= 0]
+            if adr[j] >= 0:
+                grp.append(("q", int(adr[j]), slice(12, 12 + int(nco[j]))))
+            self._groups.append(grp)
+        bp = block_plan(m, self._groups, elimination_plan) if self.xp.name == "numpy" else None
+        self.structured = bp is not None
+        if not self.structured:
+            self._dense_mats()
+            return
+        self._elem_node, plan, self._slots = bp
+        self.alg = BlockAlgebra(self._elem_node, plan, m.n_node, m.n - 6 * m.n_node, m.n_jcoord)
+        self.blk = [[block_array(getattr(self.ws, k).shape, getattr(self.ws, k).dtype, m.device) for k in BLOCK_NAMES]
+                    for _ in range(3)]  # K, M, C
+        pairs = [[i for k, i, _ in g if k == "n"] for g in self._groups]
+        on_device = all(len(p) < 2 or p[0] == p[1] or (p[0], p[1]) in self._slots for p in pairs)
+        self.dev_ops = DeviceBlockOps(m, self.ws, self._elem_node, plan, self._groups, self._slots,
+                                      [self.blk[0], self.blk[2], self.blk[1]]) if on_device else None
+
+    def set_structured(self, on: bool):
+        """Switches between the block path and the dense reference path (tests compare them)."""
+        if on and not hasattr(self, "alg"):
+            raise InputError("the block path needs the NumPy backend and beam elements without cycles")
+        self.structured = bool(on)
+        self._graph = None
+        self.invalidate()
+        if not on:
+            self._dense_mats()
+
+    def _dense_mats(self):
+        """The dense (B, n, n) M and C matrices of the dense path (allocated only there)."""
+        m = self.model
+        while len(self.mats) < 3:
+            self.mats.append(wp.zeros((m.batch, m.n, m.n), dtype=wp.float64, device=m.device))
+
+    def invalidate(self):
+        """Marks the cached s M blocks stale (a new run or parameter values). With lumped inertia s M = s dR/dvdot
+        is the constant node mass (kernels.nodes), so the block path assembles it once per run."""
+        self._mass_valid = False
+
+    def _mass_blocks(self):
+        if self.structured and not self._mass_valid:
+            self._assemble(self.model, 0.0, 0.0, self.coef.s, 0.0, self.coef.h, blk_out=self.blk[1])
+            self._mass_valid = True
 
     def _joint_index_maps(self):
         """Per joint: (local rows, global rows, local cols, global cols) of its geometric-stiffness block."""
@@ -196,22 +309,26 @@ class StepJacobians:
         for arr, name in ((ws.pose, "pose"), (ws.q, "q"), (ws.v, "v"), (ws.vdot, "vdot"), (ws.lam, "lam"),
                           (st.time, "time"), (st.joint_force, "joint_force"), (st.drive_target, "drive_target"),
                           (st.load_factor, "load_factor")):
-            arr.assign(np.ascontiguousarray(rec[name]))
+            put(arr, rec[name])
         for f in ("tendon_tension", "strain_input"):
             if f in rec:
-                getattr(st, f).assign(np.ascontiguousarray(rec[f]))
+                put(getattr(st, f), rec[f])
         for (f, i, _), su in zip(self.inputs.linear_columns(), self.st_u):
             a = np.array(rec[f] if f in rec else getattr(st, f).numpy(), float)
             a[:, i] += 1.0  # the residual is linear in the input: G(u + e_i) - G(u) = dG/du_i
-            getattr(su, f).assign(a)
+            put(getattr(su, f), a)
         if "xi" in rec:
-            self.xi.assign(np.ascontiguousarray(rec["xi"]))
+            put(self.xi, rec["xi"])
 
-    def _assemble(self, model, res, k, m, c, toff, mat_out=None, res_out=None, acc=0, state=None):
+    def _assemble(self, model, res, k, m, c, toff, mat_out=None, res_out=None, acc=0, state=None, blk_out=None):
         ws = self.ws
         assemble(model, ws, state or self.st, ws.pose, ws.identity_tan, ws.q, ws.v, ws.vdot, ws.lam, res, k, m, c,
                  time_offset=toff, acc_level=acc)
-        if mat_out is not None:
+        if blk_out is not None:  # the block path: keep the blocks, no dense matrix
+            for dst, name in zip(blk_out, BLOCK_NAMES):
+                src = getattr(ws, name)
+                wp.copy(getattr(dst, "storage", dst), getattr(src, "storage", src))
+        elif mat_out is not None:
             wp.copy(mat_out, dense_matrix(model, ws))
         if res_out is not None:
             wp.copy(res_out, ws.resid)
@@ -220,11 +337,13 @@ class StepJacobians:
         """Every launch of `at` (replayed from a graph after the first call): K, M, C, the residuals, K_g, T, Ad."""
         m, c = self.model, self.coef
         s, h = c.s, c.h
-        self._assemble(m, s, s, 0.0, 0.0, h, self.mats[0], self.res[0])
+        blk = self.blk if self.structured else [None] * 3
+        self._assemble(m, s, s, 0.0, 0.0, h, self.mats[0], self.res[0], blk_out=blk[0])
         # with res = k = 0 the dynamic rows x velocity columns hold only s M (resp. s C, joint damping included):
         # the joint blocks (B, B^T, B_q) lie in the constraint rows and multiplier columns
-        self._assemble(m, 0.0, 0.0, s, 0.0, h, self.mats[1])
-        self._assemble(m, 0.0, 0.0, 0.0, s, h, self.mats[2])
+        if not self.structured:  # the block path keeps s M from _mass_blocks
+            self._assemble(m, 0.0, 0.0, s, 0.0, h, self.mats[1])
+        self._assemble(m, 0.0, 0.0, 0.0, s, h, None if self.structured else self.mats[2], blk_out=blk[2])
         for k, mk in enumerate(self.params.shifted_models() if self.params is not None else []):
             self._assemble(mk, s, s, 0.0, 0.0, h, res_out=self.res[k + 1])
         for su, ru in zip(self.st_u, self.res_u):
@@ -238,6 +357,8 @@ class StepJacobians:
                       outputs=[self.gk, self.bq], device=m.device)
         wp.launch(sk.node_step_maps, dim=(m.batch, m.n_node), inputs=[self.xi, wp.float64(1.0)],
                   outputs=[self.tan, self.ad], device=m.device)
+        if self.structured and self.dev_ops is not None:
+            self.dev_ops.launch_build(self.tan, self.gk, c.gamma_p, c.beta_p, s)
 
     def _run_launches(self):
         if not self.use_graphs:
@@ -268,15 +389,19 @@ class StepJacobians:
         m, c, xp = self.model, self.coef, self.xp
         nq = m.nq
         self._load(rec)
+        self._mass_blocks()
         self._run_launches()
-        a_k, a_m, a_c = (xp.from_warp(x) for x in self.mats)
-        kg, bq, gk = self._geometric()
-        e_cfg = a_k[:, :, :nq] + kg
-        sm, sc = xp.zeros_like(e_cfg), xp.zeros_like(e_cfg)
-        sm[:, :nq], sc[:, :nq] = a_m[:, :nq, :nq], a_c[:, :nq, :nq]
-        lin = StepLinearization(c, m.n_node, nq, None, e_cfg, sc, sm, xp.from_warp(self.tan), xp.from_warp(self.ad),
-                                None, None, xp)
-        lin.jw = self._iteration_matrix(lin, a_k)
+        if self.structured:
+            lin, bq, gk = self._block_linearization()
+        else:
+            a_k, a_m, a_c = (xp.from_warp(x) for x in self.mats)
+            kg, bq, gk = self._geometric()
+            e_cfg = a_k[:, :, :nq] + kg
+            sm, sc = xp.zeros_like(e_cfg), xp.zeros_like(e_cfg)
+            sm[:, :nq], sc[:, :nq] = a_m[:, :nq, :nq], a_c[:, :nq, :nq]
+            lin = StepLinearization(c, m.n_node, nq, None, e_cfg, sc, sm, xp.from_warp(self.tan),
+                                    xp.from_warp(self.ad), None, None, xp)
+            lin.jw = self._iteration_matrix(lin, a_k)
         g_u = self.inputs.jacobian(c.s, gk, bq) if self.inputs.size else np.zeros((m.batch, m.n, 0))
         lin.g_u = xp.asarray(g_u)
         res = [xp.from_warp(r) for r in self.res]
@@ -284,6 +409,25 @@ class StepJacobians:
             lin.g_u[:, :, col] = xp.from_warp(ru) - res[0]
         lin.g_theta = xp.stack([r - res[0] for r in res[1:]], 2) if len(res) > 1 else xp.zeros((m.batch, m.n, 0))
         return lin
+
+    def _block_linearization(self):
+        """BlockStepLinearization of the launched step, bq and the joints' local K_g blocks (NumPy)."""
+        m, c = self.model, self.coef
+        nn, ne, nz = m.n_node, m.n_elem, self.alg.nz
+        tan, ad = self.tan.numpy(), self.ad.numpy()
+        if m.n_joint:
+            gk, bq = self.gk.numpy(), self.bq.numpy()
+        else:
+            gk, bq = np.zeros((m.batch, 0, sk.NLOC, sk.NLOC)), np.zeros((m.batch, 0, 6, 3))
+        if self.dev_ops is not None:
+            self.dev_ops.new_step()
+            return BlockStepLinearization(c, nn, m.nq, m.n, self.dev_ops, tan, ad), bq, gk
+        kb, mb, cb = host_sets(self.blk, nn, ne, nz, len(self._elem_node) - ne)
+        jb = iteration_blocks(kb, cb, mb, tan, float(c.gamma_p), float(c.beta_p), m.n_jcoord, self._elem_node)
+        add_geometric(jb, self._groups, gk, c.s, tan, self._slots)
+        eb = add_geometric(kb, self._groups, gk, c.s, slots=self._slots)
+        ops = HostBlockOps(self.alg, dict(J=jb, E=eb, C=cb, M=mb))
+        return BlockStepLinearization(c, nn, m.nq, m.n, ops, tan, ad), bq, gk
 
     def _iteration_matrix(self, lin, a_k):
         """J_w = [E Q, Bc]: (K + K_g) T blockwise + gamma' s C + beta' s M, then the multiplier columns."""
