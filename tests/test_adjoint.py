@@ -82,7 +82,9 @@ def test_adjoint_is_the_transpose_of_the_forward_sensitivities(device):
     g = np.random.default_rng(3).normal(size=y.shape)
     _, tape = ro.run(state, steps=10)
     _, gth, _ = vjp(ro, tape, g)
-    np.testing.assert_allclose(gth, np.einsum("bnm,bnmp->bp", g, dy), rtol=1e-10)
+    direct = np.einsum("bnm,bnmp->bp", g, dy)
+    # relative to the largest entry: one entry is a cancelling sum (round-off of the solves, not of the method)
+    np.testing.assert_allclose(gth, direct, rtol=0, atol=1e-10 * np.abs(direct).max())
 
 
 def test_checkpointing_recomputes_the_same_gradient(device):
