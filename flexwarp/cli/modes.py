@@ -3,10 +3,12 @@ equilibrium (flexwarp.derivatives.modes)."""
 from __future__ import annotations
 
 import json
+import sys
 
 import numpy as np
 
-from flexwarp.cli import EXIT_OK
+from flexwarp.cli import EXIT_FAILED, EXIT_OK
+from flexwarp.errors import InputError
 from flexwarp.cli.arg_types import positive_int
 
 NAME = "modes"
@@ -20,7 +22,10 @@ at their values at t = 0, damping left out), at the initial pose or, with --stat
   flexwarp modes arm.toml --static --damped      # also complex eigenvalues and damping ratios
 
 Rigid-body (zero-frequency) modes are counted and left out unless --include-rigid; a negative frequency marks an
-unstable equilibrium. Exit codes: 0 ok, 2 bad input."""
+unstable equilibrium. A scene with a free coordinate (a passive spherical joint can always spin about the vertical)
+has no isolated equilibrium: --static fails there (exit code 3); --hold passive solves it with the passive
+coordinates held at their initial values (the modes then leave them free, so they show how far from equilibrium
+the held pose is). Exit codes: 0 ok, 2 bad input, 3 the static solve failed."""
 
 
 def add_arguments(p):
@@ -28,6 +33,8 @@ def add_arguments(p):
     p.add_argument("--count", type=positive_int, default=6, metavar="K", help="modes listed")
     p.add_argument("--static", action="store_true", help="solve the static equilibrium first (under gravity and "
                    "the scene's loads, driven coordinates held)")
+    p.add_argument("--hold", choices=("passive",), default=None, help="with --static: hold the passive joint "
+                   "coordinates at their initial values")
     p.add_argument("--load-steps", type=positive_int, default=4, metavar="N", help="load steps of --static")
     p.add_argument("--include-rigid", action="store_true", help="list the rigid-body modes too")
     p.add_argument("--damped", action="store_true", help="also the damped modes: complex eigenvalues, damping ratios "
@@ -68,8 +75,15 @@ def run(args) -> int:
         atomic.check_writable(args.json, "--json")
     builder, _, _ = load_scene(args.scene)
     model, state = builder.finalize(batch=1, device=device)
+    if args.hold and not args.static:
+        raise InputError("--hold needs --static")
     if args.static:
-        solve_static(model, state, load_steps=args.load_steps)
+        try:
+            solve_static(model, state, load_steps=args.load_steps, hold=args.hold)
+        except RuntimeError as e:  # no (isolated) equilibrium: a failed computation, not a bug
+            print(f"flexwarp modes: {e}; a free coordinate has no isolated equilibrium (try --hold passive)",
+                  file=sys.stderr)
+            return EXIT_FAILED
     lin = linearize(model, state)
     md = modes_of(lin, count=args.count, include_rigid=args.include_rigid)
     dm = damped_modes_of(lin, count=args.count) if args.damped else None
