@@ -85,10 +85,13 @@ class Rollout:
         return np.repeat(self.inputs.current(state)[:, None, :], steps, axis=1)
 
     def _check(self, n):
-        st = self.work.status.numpy()
-        bad = np.nonzero(st != Status.OK)[0]
+        # a frozen instance does not move (its status may read OK, e.g. a state whose status was reset): its
+        # derivatives would come out as silent zeros, so it is refused like a failed one
+        st, frozen = self.work.status.numpy(), self.work.frozen.numpy()
+        bad = np.nonzero((st != Status.OK) | (frozen != 0))[0]
         if bad.size:
-            raise RuntimeError(f"rollout step {n}: instance {bad[0]} failed ({status_text(st[bad[0]])}); "
+            why = status_text(st[bad[0]]) if st[bad[0]] != Status.OK else "frozen"
+            raise RuntimeError(f"rollout step {n}: instance(s) {bad.tolist()} failed (instance {bad[0]}: {why}); "
                                "derivatives need converged steps")
 
     def _record(self, time_before, base) -> dict:
