@@ -17,8 +17,17 @@ from scipy.linalg import eigh
 import flexwarp
 from flexwarp.builder import SceneBuilder, finalize_batch
 from flexwarp.cli import main
-from flexwarp.derivatives import JointCoord, NodePoint, Param, Rollout, TrackingCost, Velocity, gradient, sensitivities
-from flexwarp.derivatives import point_distance_cost
+from flexwarp.derivatives import (
+    JointCoord,
+    NodePoint,
+    Param,
+    Rollout,
+    TrackingCost,
+    Velocity,
+    gradient,
+    point_distance_cost,
+    sensitivities,
+)
 from flexwarp.errors import InputError
 from flexwarp.sections import Material, Section
 from flexwarp.solver import SolverOptions, solve_static

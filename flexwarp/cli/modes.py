@@ -8,8 +8,8 @@ import sys
 import numpy as np
 
 from flexwarp.cli import EXIT_FAILED, EXIT_OK
-from flexwarp.errors import InputError
 from flexwarp.cli.arg_types import positive_int
+from flexwarp.errors import InputError
 
 NAME = "modes"
 HELP = "natural frequencies and mode shapes of a scene (at its pose or its static equilibrium)"
