@@ -296,3 +296,54 @@ def test_passive_spherical_joint_is_refused(device):
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-q"]))
+
+
+def test_damped_modes_against_a_free_vibration_run(device):
+    """A flexible tube on a revolute spring-damper with a tip mass (no closed form): GeneralizedAlpha (dt 1 ms,
+    rho_inf 0.9) released with a joint rate; a decaying sinusoid fitted to q(t) over 2.1 s (3 periods) has the
+    decay rate -Re s and the frequency Im s of damped_modes' lowest pair (measured 2e-5 and 7e-6)."""
+    from scipy.optimize import curve_fit
+
+    from flexwarp.solver import GeneralizedAlpha
+    al = Material(E=68.9e9, nu=0.33, rho=2700.0)
+    b = SceneBuilder(gravity=(0, 0, 0))
+    beam = b.add_beam((0, 0, 0), (0.5, 0, 0), 4, Section.tube(0.02, 0.017), al)
+    b.add_mass(beam.last, 0.2, [0, 0, 0])
+    b.add_joint("revolute", None, beam.first, position=(0, 0, 0), axis=(0, 0, 1), stiffness=5.0, damping=0.05,
+                initial_rate=0.05)
+    model, state = b.finalize(device=device)
+    s = flexwarp.damped_modes(model, state, count=1).eigenvalues[0, 0]
+    dt = 1e-3
+    sim = GeneralizedAlpha(model, SolverOptions(dt=dt, rho_inf=0.9, atol=1e-12, rtol=1e-12))
+    sim.initialize(state)
+    q = []
+    for _ in range(2100):
+        sim.step(state)
+        q.append(state.q.numpy()[0, 0])
+    t, q = dt * np.arange(1, len(q) + 1), np.array(q)
+    p, _ = curve_fit(lambda t, a, sg, w, ph: a * np.exp(-sg * t) * np.sin(w * t + ph), t, q,
+                     p0=[0.05 / s.imag, -s.real, s.imag, 0.0])
+    assert p[1] == pytest.approx(-s.real, rel=2e-4) and p[2] == pytest.approx(s.imag, rel=1e-4)
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_damped_modes_of_a_steady_spin(axis, device):
+    """A free rigid body spinning at Omega about a principal axis (a moving state: v != 0, residual 0): the
+    gyroscopic C gives Euler's stability result s^2 = -Omega^2 (I_a - I_b)(I_a - I_c)/(I_b I_c): oscillation about
+    the major and minor axes, a real pair (instability) about the intermediate one; and s = i Omega for the
+    body-frame translational velocity, which rotates with the body."""
+    inertia, om = np.array([0.3, 0.2, 0.1]), 5.0
+    b = SceneBuilder(gravity=(0, 0, 0))
+    nd = b.add_body(2.0, list(inertia), position=(0, 0, 0))
+    v = np.zeros(6)
+    v[3 + axis] = om
+    b.set_velocity(nd, list(v))
+    model, state = b.finalize(device=device)
+    s = flexwarp.damped_modes(model, state, count=3).eigenvalues[0]
+    o = [i for i in range(3) if i != axis]
+    s2 = -om**2 * (inertia[axis] - inertia[o[0]]) * (inertia[axis] - inertia[o[1]]) / (inertia[o[0]] * inertia[o[1]])
+    s = s[~np.isnan(s)]
+    euler = np.sqrt(complex(s2))
+    assert np.min(np.abs(s - euler)) < 1e-9 * om and np.min(np.abs(s - 1j * om)) < 1e-9 * om
+    if axis == 1:  # unstable: both real roots listed
+        assert np.min(np.abs(s + euler)) < 1e-9 * om
