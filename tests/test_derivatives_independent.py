@@ -216,13 +216,13 @@ def test_contact_sensitivity_against_central_differences(mu, damping, device):
     assert np.abs(dy[..., 0] - fd).max() < 1e-6 * np.abs(fd).max()
 
 
-def spring_chain(device, batch=1):
+def spring_chain(device, batch=1, k1=200.0, k2=3.0):
     b = SceneBuilder(gravity=(0.0, -G, -G))
     n1 = b.add_body(1.5, [0.01, 0.02, 0.03], position=(0, 0, 0))
-    b.add_joint("prismatic", None, n1, position=(0, 0, 0), axis=(0, 0.6, 0.8), stiffness=200.0, rest=0.01,
+    b.add_joint("prismatic", None, n1, position=(0, 0, 0), axis=(0, 0.6, 0.8), stiffness=k1, rest=0.01,
                 damping=0.7)
     n2 = b.add_body(0.5, [0.001, 0.002, 0.003], position=(0.2, 0, 0))
-    b.add_joint("revolute", n1, n2, position=(0.1, 0, 0), axis=(0, 1, 0), stiffness=3.0, rest=0.2, damping=0.05)
+    b.add_joint("revolute", n1, n2, position=(0.1, 0, 0), axis=(0, 1, 0), stiffness=k2, rest=0.2, damping=0.05)
     model, state = b.finalize(batch=batch, device=device)
     return model, state, n2
 
@@ -347,3 +347,33 @@ def test_damped_modes_of_a_steady_spin(axis, device):
     assert np.min(np.abs(s - euler)) < 1e-9 * om and np.min(np.abs(s - 1j * om)) < 1e-9 * om
     if axis == 1:  # unstable: both real roots listed
         assert np.min(np.abs(s + euler)) < 1e-9 * om
+
+
+def test_joint_stiffness_parameter(device):
+    """Param.scale("joint_stiffness") (was refused: not a parameter field): dy/dtheta of the prismatic and the
+    torsional spring against central differences of simulations of rebuilt scenes (k (1 +- eps)); the static
+    equilibrium of a mass on a prismatic spring, q = rest - m g_axis / (k (1 + theta)), dq/dtheta = rest - q."""
+    from flexwarp.derivatives import static_sensitivity
+    model, state, n2 = spring_chain(device)
+    outs = [NodePoint(n2, (0.05, 0, 0)), JointCoord((0, 1))]
+    ro = Rollout(model, TIGHT, outs, params=[Param.scale("joint_stiffness", [0]),
+                                             Param.scale("joint_stiffness", [1], name="k2")], initialize=True)
+    u0 = ro.default_inputs(state, 20)
+    _, dy, _ = sensitivities(ro, state, u0, np.zeros((1, 2)))
+
+    def run(**kw):
+        m2, s2, _ = spring_chain(device, **kw)
+        r2 = Rollout(m2, TIGHT, outs, initialize=True)
+        return r2.run(s2, r2.default_inputs(s2, 20))[0]
+    e = 1e-5
+    for k, (key, base) in enumerate((("k1", 200.0), ("k2", 3.0))):
+        fd = (run(**{key: base * (1 + e)}) - run(**{key: base * (1 - e)})) / (2 * e)
+        assert np.abs(fd).max() > 0.1 and np.abs(dy[..., k] - fd).max() < 1e-8 * np.abs(fd).max()
+    b, nd = spring_body("prismatic", 200.0, 1.5)
+    model, state = b.finalize(device=device)
+    ro = Rollout(model, TIGHT, [JointCoord((0,))], params=[Param.scale("joint_stiffness")])
+    solve_static(ro.model, state)
+    q = state.q.numpy()[0, 0]
+    assert q == pytest.approx(-1.5 * G / 200.0, rel=1e-10)
+    _, dq, _ = static_sensitivity(ro, state)
+    assert dq[0, 0, 0] == pytest.approx(-q, rel=1e-9)

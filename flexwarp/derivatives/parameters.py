@@ -3,8 +3,9 @@
 
 A parameter theta_k moves model fields along fixed directions, field = base + sum_k theta_k D_k, with theta = 0 the
 model as built. The step residual is linear in every supported field (elastic forces in elem_stiffness, inertia and
-gravity in node_mass / elem_mass, dead loads in node_load, viscous joint forces in joint_damping), so dR/dtheta_k
-is exactly R(field + D_k) - R(field) (computed by assembling with the shifted field).
+gravity in node_mass / elem_mass, dead loads in node_load, viscous joint forces in joint_damping, joint spring
+forces in joint_stiffness), so dR/dtheta_k is exactly R(field + D_k) - R(field) (computed by assembling with the
+shifted field).
 """
 from __future__ import annotations
 
@@ -17,8 +18,10 @@ import warp as wp
 from flexwarp.errors import InputError
 from flexwarp.model import WARP_DTYPES, Model
 
-PARAM_FIELDS = ("elem_stiffness", "elem_mass", "node_mass", "node_load", "joint_damping")
-"""Model fields a Param may move (the residual is linear in each)."""
+DESIGN_FIELDS = ("elem_stiffness", "elem_mass", "node_mass", "node_load", "joint_damping")
+"""Fields Param.design moves by default."""
+PARAM_FIELDS = DESIGN_FIELDS + ("joint_stiffness",)
+"""Model fields a Param may move (the residual is linear in each; joint_stiffness: the spring force k (q - rest))."""
 
 
 def point_mass_matrix(offset=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -67,7 +70,7 @@ class Param:
         return Param(name or f"payload_{node}", {"node_mass": direction})
 
     @staticmethod
-    def design(name: str, builder_fn, value: float, step: float | None = None, fields=PARAM_FIELDS) -> "Param":
+    def design(name: str, builder_fn, value: float, step: float | None = None, fields=DESIGN_FIELDS) -> "Param":
         """A design variable of a scene (a tube diameter, a wall thickness, a material constant): the direction is
         the central difference (builder_fn(value + step) - builder_fn(value - step)) / (2 step) of the builders'
         stiffness, mass, load and damping arrays (SceneBuilder.instance_arrays). It is exact where the arrays are
