@@ -377,3 +377,41 @@ def test_joint_stiffness_parameter(device):
     assert q == pytest.approx(-1.5 * G / 200.0, rel=1e-10)
     _, dq, _ = static_sensitivity(ro, state)
     assert dq[0, 0, 0] == pytest.approx(-q, rel=1e-9)
+
+
+def test_torch_loss_coupling_a_heterogeneous_batch(device):
+    """rollout_torch on finalize_batch of two spring chains (k1 = 200, 80 N/m), checkpoint 4 of 10 steps, a loss
+    that couples the instances: u.grad and theta.grad (joint-stiffness scale) against central differences."""
+    torch = pytest.importorskip("torch")
+    from flexwarp.derivatives.torch_rollout import rollout_torch
+    builders = []
+    for k1 in (200.0, 80.0):
+        b = SceneBuilder(gravity=(0.0, -G, -G))
+        n1 = b.add_body(1.5, [0.01, 0.02, 0.03], position=(0, 0, 0))
+        b.add_joint("prismatic", None, n1, position=(0, 0, 0), axis=(0, 0.6, 0.8), stiffness=k1, rest=0.01,
+                    damping=0.7)
+        n2 = b.add_body(0.5, [0.001, 0.002, 0.003], position=(0.2, 0, 0))
+        b.add_joint("revolute", n1, n2, position=(0.1, 0, 0), axis=(0, 1, 0), stiffness=3.0, rest=0.2, damping=0.05)
+        builders.append(b)
+    model, state = finalize_batch(builders, device=device)
+    ro = Rollout(model, TIGHT, [NodePoint(n2, (0.05, 0, 0)), JointCoord((0, 1))],
+                 params=[Param.scale("joint_stiffness")], initialize=True, checkpoint=4)
+    u0 = ro.default_inputs(state, 10) + 0.2
+
+    def loss(u, th):
+        y = rollout_torch(ro, state, u, th)
+        return ((y[0] - y[1]) ** 2).sum() + (y[:, -1, 3] ** 2).sum()
+
+    def value(uu, tt):
+        with torch.no_grad():
+            return loss(torch.tensor(uu), torch.tensor(tt)).item()
+    u = torch.tensor(u0, dtype=torch.float64, requires_grad=True)
+    th = torch.zeros((2, 1), dtype=torch.float64, requires_grad=True)
+    loss(u, th).backward()
+    z = np.zeros((2, 1))
+    for i in range(2):
+        fd = central_fd(lambda t: value(u0, t), z, (i, 0), 1e-5)
+        assert abs(th.grad[i, 0].item() - fd) < 1e-7 * abs(fd)
+    for idx in [(0, 3, 0), (1, 9, 1)]:
+        fd = central_fd(lambda uu: value(uu, z), u0, idx, 1e-4)
+        assert abs(u.grad[idx].item() - fd) < 1e-7 * u.grad.abs().max().item()
