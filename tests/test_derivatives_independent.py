@@ -415,3 +415,25 @@ def test_torch_loss_coupling_a_heterogeneous_batch(device):
     for idx in [(0, 3, 0), (1, 9, 1)]:
         fd = central_fd(lambda uu: value(uu, z), u0, idx, 1e-4)
         assert abs(u.grad[idx].item() - fd) < 1e-7 * u.grad.abs().max().item()
+
+
+def test_linearized_input_matrices_give_the_static_responses(device):
+    """A target-driven prismatic slide (x) carrying a mass on a prismatic spring (z, k = 100 N/m) under gravity:
+    [K B^T; B 0] [dx; dlam] = [0; G_drive] moves both bodies by one unit of target along x, and
+    [F_joint; 0] changes the spring's coordinate by 1/k per unit joint force."""
+    from flexwarp.builder import Drive
+    b = SceneBuilder(gravity=(0, 0, -G))
+    n1 = b.add_body(1.0, [0.01] * 3, position=(0, 0, 0))
+    b.add_joint("prismatic", None, n1, position=(0, 0, 0), axis=(1, 0, 0), drive=Drive.target(0.0))
+    n2 = b.add_body(0.5, [0.01] * 3, position=(0.3, 0, 0))
+    b.add_joint("prismatic", n1, n2, position=(0.3, 0, 0), axis=(0, 0, 1), stiffness=100.0)
+    model, state = b.finalize(device=device)
+    solve_static(model, state)
+    lin = flexwarp.linearize(model, state)
+    nq, nc = model.nq, model.nc
+    a = np.block([[lin.K[0], lin.B[0].T], [lin.B[0], np.zeros((nc, nc))]])
+    dx = np.linalg.solve(a, np.concatenate([np.zeros(nq), lin.G_drive[0][:, 0]]))
+    unit_x = np.array([1.0, 0, 0, 0, 0, 0])
+    np.testing.assert_allclose(dx[:12], np.concatenate([unit_x, unit_x]), atol=1e-12)
+    dq = np.linalg.solve(a, np.concatenate([lin.F_joint[0][:, 0], np.zeros(nc)]))[12:nq]
+    np.testing.assert_allclose(dq, [1 / 100.0], rtol=1e-12)
