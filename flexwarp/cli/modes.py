@@ -34,7 +34,7 @@ def add_arguments(p):
     p.add_argument("--static", action="store_true", help="solve the static equilibrium first (under gravity and "
                    "the scene's loads, driven coordinates held)")
     p.add_argument("--hold", choices=("passive",), default=None, help="with --static: hold the passive joint "
-                   "coordinates at their initial values")
+                   "coordinates at their initial values (default: none held)")
     p.add_argument("--load-steps", type=positive_int, default=4, metavar="N", help="load steps of --static")
     p.add_argument("--include-rigid", action="store_true", help="list the rigid-body modes too")
     p.add_argument("--damped", action="store_true", help="also the damped modes: complex eigenvalues, damping ratios "
