@@ -437,3 +437,21 @@ def test_linearized_input_matrices_give_the_static_responses(device):
     np.testing.assert_allclose(dx[:12], np.concatenate([unit_x, unit_x]), atol=1e-12)
     dq = np.linalg.solve(a, np.concatenate([lin.F_joint[0][:, 0], np.zeros(nc)]))[12:nq]
     np.testing.assert_allclose(dq, [1 / 100.0], rtol=1e-12)
+
+
+def test_static_sensitivity_refuses_a_failed_instance(device):
+    """An instance whose static solve failed (method="line_search" reports it in State.status instead of raising)
+    sits off equilibrium: static_sensitivity refuses it, naming it, instead of a silently wrong dx0/dtheta."""
+    from flexwarp.derivatives import static_sensitivity
+    from flexwarp.kernels.codes import Status
+    model, state = spring_body("prismatic", 200.0, 1.5)[0].finalize(batch=2, device=device)
+    ro = Rollout(model, TIGHT, [JointCoord((0,))], params=[Param.scale("joint_stiffness")])
+    res = solve_static(ro.model, state, method="line_search")
+    assert np.all(res.converged)
+    _, dq, _ = static_sensitivity(ro, state)
+    np.testing.assert_allclose(dq[:, 0, 0], 1.5 * G / 200.0, rtol=1e-9)
+    st = state.status.numpy()
+    st[1] = Status.NOT_CONVERGED
+    state.status.assign(st)
+    with pytest.raises(RuntimeError, match=r"instance\(s\) \[1\] failed"):
+        static_sensitivity(ro, state)

@@ -17,6 +17,7 @@ from flexwarp.derivatives.blas import single_thread_blas
 from flexwarp.derivatives.outputs import output_jacobian, output_values, state_size
 from flexwarp.derivatives.rollout import STATE_KEYS, Rollout
 from flexwarp.kernels import step_derivatives as sk
+from flexwarp.kernels.codes import Status, status_text
 from flexwarp.solver.static import held_coordinates
 
 
@@ -53,6 +54,10 @@ def static_sensitivity(rollout: Rollout, state, hold=None):
     rollout's theta, same `hold`): configuration part only (v, vdot, a stay zero), and dy/dtheta (B, m, P) of the
     rollout's outputs there."""
     m = rollout.model
+    bad = np.nonzero((state.status.numpy() != Status.OK) | (state.frozen.numpy() != 0))[0]
+    if bad.size:  # a failed static solve leaves a state off equilibrium: its sensitivity would be silently wrong
+        raise RuntimeError(f"static_sensitivity: instance(s) {bad.tolist()} failed "
+                           f"({status_text(state.status.numpy()[bad[0]])}); it needs a converged equilibrium")
     mat, g = _static_system(rollout, state)
     for z in held_coordinates(m, hold):
         row = 6 * m.n_node + z
