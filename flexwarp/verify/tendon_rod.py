@@ -11,7 +11,7 @@ body frame, with pb = u x r + r' + v (R&W Eq. 9-17):
     [[K_se + A, G], [B, K_bt + H]] [v'; u'] = [-u~ K_se (v - e1) - a;  -u~ K_bt u - v~ K_se (v - e1) - b]
 
 summed over tendons; p' = R v, R' = R u~. At the tip, K_se (v - e1) = -tau t and K_bt u = r x (-tau t) (the
-termination's point load, t = pb / |pb|). Nothing here uses flexwarp's beam, tendon kernel or SE(3) algebra.
+termination's point load, t = pb / |pb|), plus an optional dead tip load F: K_se (v - e1) += R^T F. Nothing here uses flexwarp's beam, tendon kernel or SE(3) algebra.
 """
 from __future__ import annotations
 
@@ -85,9 +85,11 @@ def _rates(s, y, kse, kbt, tendons):
     return np.concatenate([_mv(rot, v).T, (rot @ uh).reshape(m, 9).T, dvu.T])
 
 
-def _tip_residual(yl, length, kse, kbt, tendons):
+def _tip_residual(yl, length, kse, kbt, tendons, tip_force=None):
     v, u = yl[12:15], yl[15:18]
     force, moment = np.zeros(3), np.zeros(3)
+    if tip_force is not None:  # a dead load at the tip's centreline (world frame): n(L) += R^T F
+        force += yl[3:12].reshape(3, 3).T @ tip_force
     for tau, route in tendons:
         r, rd, _ = (x[0] for x in route(np.array([length])))
         pb = np.cross(u, r) + rd + v
@@ -97,10 +99,11 @@ def _tip_residual(yl, length, kse, kbt, tendons):
     return np.concatenate([kse @ (v - np.array([1.0, 0, 0])) - force, kbt @ u - moment])
 
 
-def solve_tendon_rod(length, stiffness, tendons, n_mesh=101, tol=1e-5, steps=1):
+def solve_tendon_rod(length, stiffness, tendons, n_mesh=101, tol=1e-5, steps=1, tip_force=None):
     """Shape of a clamped rod driven by tendons [(tension [N], route)], route(s) -> (r, r', r'') in the section
     frame, terminating at the tip; stiffness: the 6x6 sectional K = diag(EA, GA2, GA3, GJ, EI2, EI3) (flexwarp
-    order). Solved by solve_bvp with the tensions ramped in `steps` (each solve starts from the last).
+    order); tip_force: an optional dead load [N] (world frame) at the tip. Solved by solve_bvp with the tensions
+    (and the tip force) ramped in `steps` (each solve starts from the last).
     Returns (s (m,), p (m, 3), R (m, 3, 3)) on the final mesh."""
     from scipy.integrate import solve_bvp
 
@@ -113,13 +116,14 @@ def solve_tendon_rod(length, stiffness, tendons, n_mesh=101, tol=1e-5, steps=1):
     y[12] = 1.0
     for j in range(1, steps + 1):
         tens = [(tau * j / steps, route) for tau, route in tendons]
+        tip = None if tip_force is None else np.asarray(tip_force, dtype=float) * j / steps
 
         def fun(ss, yy, tens=tens):
             return _rates(ss, yy, kse, kbt, tens)
 
-        def bc(y0, yl, tens=tens):
+        def bc(y0, yl, tens=tens, tip=tip):
             return np.concatenate([y0[:3], y0[3:12] - np.eye(3).reshape(-1), _tip_residual(yl, length, kse, kbt,
-                                                                                               tens)])
+                                                                                               tens, tip)])
 
         sol = solve_bvp(fun, bc, s, y, tol=tol, max_nodes=20000)
         if not sol.success:
