@@ -116,3 +116,134 @@ def test_per_instance_tensions_changing_every_step_equal_solo_runs():
             sim1.step(s1)
             np.testing.assert_allclose(batch[k][i], s1.positions[0], atol=1e-13)
     assert np.abs(batch[-1][0] - batch[-1][1]).max() > 3e-4  # the instances differ (8e-4)
+
+
+# ---------------------------------------------------------------- contact
+def test_sphere_on_a_rotated_box_edge_rests_where_statics_says():
+    """A ball on a vertical prismatic joint beside a box rotated by 0.4 rad about z touches the box's top edge:
+    the normal points from the edge to the centre, fn(r - d) n_z = m g with d = hypot(dx, z) (13.1, 13.2)."""
+    m, r, k, d0, ex, ez, dx, ang = 1.0, 0.05, 1e4, 1e-4, 0.2, 0.1, 0.03, 0.4
+    rot = se3np.so3_exp(np.array([0.0, 0.0, ang]))
+    b = SceneBuilder(gravity=(0.0, 0.0, -G))
+    ball = b.add_body(m, [1e-3] * 3, position=rot @ np.array([ex + dx, 0.05, ez + 0.75 * r]))
+    box = b.add_obstacle("box", (0, 0, 0), rotation=(0.0, 0.0, ang), size=(ex, 0.3, ez))
+    b.add_contact(ball, box, k, radius=r, smoothing=d0)
+    b.add_joint("prismatic", None, ball, axis=(0, 0, 1))
+    model, state = b.finalize()
+    solve_static(model, state, load_steps=4, max_iter=100)
+    zc = bisect(lambda z: fn_law(r - math.hypot(dx, z), k, d0) * z / math.hypot(dx, z) - m * G, 0.5 * r, r)
+    assert state.positions[0, 0, 2] - ez == pytest.approx(zc, rel=1e-10)
+    force = fn_law(r - math.hypot(dx, zc), k, d0) * rot @ np.array([dx, 0.0, zc]) / math.hypot(dx, zc)
+    np.testing.assert_allclose(contact_forces(model, state)["total"][0], force, rtol=1e-9, atol=1e-9)
+
+
+def ball_on_incline(theta, mu, vs=1e-3, k=1e5, d0=1e-4, r=0.05, m=1.0, dt=2e-3, t_end=0.5):
+    """A ball (friction acts at its centre: it slides, it does not roll) on a plane tilted by theta about y,
+    starting at rest at the law's penetration; returns its velocity history and the downhill direction."""
+    n = np.array([-math.sin(theta), 0.0, math.cos(theta)])
+    w = m * G * math.cos(theta)
+    delta = w / k + 0.5 * d0 if w >= 0.5 * k * d0 else math.sqrt(2.0 * d0 * w / k)
+    b = SceneBuilder(gravity=(0.0, 0.0, -G))
+    ball = b.add_body(m, [0.4 * m * r * r] * 3, position=n * (r - delta))
+    b.add_contact(ball, b.add_ground(normal=n), k, damping=20.0, friction=mu, slip_velocity=vs, smoothing=d0,
+                  radius=r)
+    model, state = b.finalize()
+    vel = simulate(model, state, dt, round(t_end / dt), lambda s: s.v.numpy()[0, :3].copy())
+    return vel, np.array([-math.cos(theta), 0.0, -math.sin(theta)])
+
+
+def test_incline_sticks_within_the_regularisation_creep_and_slides_at_g_sin_minus_mu_cos():
+    """tan(theta) < mu: the ball creeps at exactly the velocity where the regularised friction (13.3) balances
+    the slope, mu v / sqrt(v^2 + v_s^2) = tan(theta); tan(theta) > mu: it accelerates at g (sin - mu cos)."""
+    th, vs, dt = math.radians(20.0), 1e-3, 2e-3
+    vel, down = ball_on_incline(th, 0.5, vs)
+    q = math.tan(th) / 0.5
+    np.testing.assert_allclose(vel[-20:] @ down, vs * q / math.sqrt(1 - q * q), rtol=1e-6)
+    vel, down = ball_on_incline(th, 0.2, vs)
+    t = dt * np.arange(1, len(vel) + 1)
+    slope = np.polyfit(t[t > 0.1], (vel @ down)[t > 0.1], 1)[0]
+    assert slope == pytest.approx(G * (math.sin(th) - 0.2 * math.cos(th)), rel=1e-5)  # measured 4e-6
+    assert np.abs(vel[-1] @ np.cross(down, [0.0, 1.0, 0.0])) < 1e-12  # no normal motion
+
+
+def test_hunt_crossley_bounce_converges_to_the_ode_of_the_law():
+    """A 1 kg ball hits the ground at 2 m/s with Hunt-Crossley damping c = 0.3 s/m (restitution 0.55): its
+    velocity after the bounce converges to that of a tight scipy ODE of the same law (13.2) at order ~2."""
+    from scipy.integrate import solve_ivp
+
+    m, r, k, d0, c, v0, z0, t_end = 1.0, 0.05, 1e4, 1e-4, 0.3, 2.0, 0.051, 0.06
+
+    def ode(_, y):
+        return [y[1], -G + fn_law(r - y[0], k, d0) * max(1.0 - c * y[1], 0.0) / m]
+
+    ref = solve_ivp(ode, (0, t_end), [z0, -v0], rtol=1e-11, atol=1e-13, max_step=1e-4).y[:, -1]
+    err = []
+    for dt in (4e-4, 1e-4):
+        b = SceneBuilder(gravity=(0.0, 0.0, -G))
+        ball = b.add_body(m, [0.4 * m * r * r] * 3, position=(0.0, 0.0, z0))
+        b.add_contact(ball, b.add_ground(), k, damping=c, smoothing=d0, radius=r)
+        b.set_velocity(ball, [0, 0, -v0, 0, 0, 0])
+        model, state = b.finalize()
+        simulate(model, state, dt, round(t_end / dt))
+        err.append(state.v.numpy()[0, 2] - ref[1])
+    assert 0.5 < ref[1] / v0 < 0.6 and ref[0] > r  # bounced, airborne at t_end
+    assert abs(err[1]) < 3e-5 and abs(err[0] / err[1]) > 8  # measured 2.1e-4, 2.2e-5
+
+
+@pytest.mark.parametrize("rho_inf", [0.5, 1.0])
+def test_frictionless_undamped_bounces_never_gain_energy(rho_inf):
+    """A ball dropped from 25 cm above contact bounces for 1 s without damping or friction at h = 1e-3 (a
+    contact lasts 31 steps): kinetic + potential + penalty energy (the integral of (13.2)) never exceeds its
+    start, and the loss is small."""
+    m, r, k, d0, dt = 1.0, 0.05, 1e4, 1e-4, 1e-3
+    b = SceneBuilder(gravity=(0.0, 0.0, -G))
+    ball = b.add_body(m, [0.4 * m * r * r] * 3, position=(0.0, 0.0, 0.3))
+    b.add_contact(ball, b.add_ground(), k, smoothing=d0, radius=r)
+    model, state = b.finalize()
+
+    def energy(s):
+        z, v = s.positions[0, 0, 2], s.v.numpy()[0, :3]
+        dl = max(r - z, 0.0)
+        pen = k * dl**3 / (6 * d0) if dl < d0 else k * (d0**2 / 6 + 0.5 * (dl - d0) * dl)
+        return 0.5 * m * v @ v + m * G * z + pen
+
+    e = simulate(model, state, dt, 1000, energy, rho_inf=rho_inf) / (m * G * 0.3) - 1
+    assert e.max() < 1e-12 and e[-1] > -5e-3  # measured: max 5e-15, end -1.9e-3 / -1.6e-3
+
+
+def test_capsule_body_on_the_ground_splits_its_weight_by_the_lever_rule():
+    """A body with a capsule shape (end spheres at x = -0.1 and 0.3 m of its centre of mass) settles on the
+    ground with friction: the end forces are m g 0.3 / 0.4 and m g 0.1 / 0.4."""
+    m, r, k = 2.0, 0.02, 1e5
+    b = SceneBuilder(gravity=(0.0, 0.0, -G))
+    body = b.add_body(m, [1e-3, 1e-2, 1e-2], position=(0.0, 0.0, r + 0.002))
+    b.add_contact(body, b.add_ground(), k, damping=30.0, friction=0.5, slip_velocity=1e-2, radius=r,
+                  offset=(-0.1, 0.0, 0.0), end_offset=(0.3, 0.0, 0.0))
+    model, state = b.finalize()
+    simulate(model, state, 2e-3, 500)
+    f = contact_forces(model, state)["nodes"][0]
+    np.testing.assert_allclose(f[:, 2], [m * G * 0.75, m * G * 0.25], rtol=1e-6)
+    np.testing.assert_allclose(f[:, :2], 0.0, atol=1e-9)
+
+
+def test_capsule_obstacle_props_a_cantilever_as_euler_bernoulli_says():
+    """A steel cantilever (L = 1 m) rests on a capsule (radius 0.2 m, axis along y) under x = a = 0.8 m: the
+    prop force R and the deflection y(a) at the prop satisfy the Euler-Bernoulli compatibility
+    R a^3 / 3EI = w a^2 (6 L^2 - 4 L a + a^2) / 24EI - |y(a)| (the contact's own penetration), and the total
+    vertical reaction is close to the rigid-prop value w (6 L^2 - 4 L a + a^2) / 8a."""
+    length, a, n = 1.0, 0.8, 20
+    sec, mat = Section.circle(0.02), Material(E=2e11, nu=0.3, rho=7800.0)
+    r_out = 0.01
+    b = SceneBuilder(gravity=(0.0, 0.0, -G))
+    beam = b.add_beam((0, 0, 0), (length, 0, 0), n, sec, mat)
+    b.add_joint("rigid", None, beam.first)
+    cap = b.add_obstacle("capsule", (a, 0, -r_out - 0.2), rotation=(math.pi / 2, 0, 0), size=(0.2, 0.1))
+    b.add_contact(beam, cap, 1e8, samples=4, smoothing=1e-6)
+    model, state = b.finalize()
+    solve_static(model, state, load_steps=8, max_iter=200)
+    w, ei = mat.rho * sec.A * G, mat.E * sec.I2
+    y_free = w * a * a * (6 * length**2 - 4 * length * a + a * a) / (24 * ei)
+    ya = -state.positions[0, round(a * n / length), 2]
+    total = contact_forces(model, state)["total"][0]
+    assert total[2] == pytest.approx((y_free - ya) * 3 * ei / a**3, rel=5e-3)
+    assert total[2] == pytest.approx(w * (6 * length**2 - 4 * length * a + a * a) / (8 * a), rel=0.03)
