@@ -247,3 +247,35 @@ def test_capsule_obstacle_props_a_cantilever_as_euler_bernoulli_says():
     total = contact_forces(model, state)["total"][0]
     assert total[2] == pytest.approx((y_free - ya) * 3 * ei / a**3, rel=5e-3)
     assert total[2] == pytest.approx(w * (6 * length**2 - 4 * length * a + a * a) / (8 * a), rel=0.03)
+
+
+def test_tendon_bent_beam_vibrates_at_the_frequency_flexwarp_modes_gives():
+    """A silicone cantilever bent by a 3 N tendon: a 0.1 % tension step makes its tip oscillate about the new
+    equilibrium; the frequency fitted to the run equals the in-plane mode of flexwarp.modes about the bent
+    equilibrium (whose tendon stiffness moves it 2 % from the straight beam's), to the step's period error."""
+    from scipy.optimize import curve_fit
+
+    import flexwarp
+
+    length, n, r, t, dt = 0.3, 8, 0.007, 3.0, 2e-3
+
+    def scene(tension):
+        b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+        beam = b.add_beam((0, 0, 0), (length, 0, 0), n, ROD, SILICONE)
+        b.add_joint("rigid", None, beam.first)
+        b.add_tendon(beam, offset=(r, 0.0), tension=tension)
+        model, state = b.finalize()
+        solve_static(model, state, load_steps=4)
+        return model, state
+
+    model, state = scene(t)
+    freq = flexwarp.modes(model, state, count=2).frequencies[0]
+    straight = flexwarp.modes(*scene(0.0), count=1).frequencies[0, 0]
+    centre = scene(1.001 * t)[1].positions[0, -1]
+    set_tendon_tension(model, state, 1.001 * t)
+    tip = simulate(model, state, dt, 1750, lambda s: s.positions[0, -1, 1] - centre[1], rho_inf=0.9)
+    time = dt * np.arange(1, len(tip) + 1)
+    wave = lambda x, a, c, f: a * np.cos(2 * np.pi * f * x) + c * np.sin(2 * np.pi * f * x)  # noqa: E731
+    f_run = curve_fit(wave, time, tip, p0=[tip[0], 0.0, freq[1]])[0][2]
+    assert f_run == pytest.approx(freq[1], rel=3e-4)  # measured 6e-5
+    assert abs(freq[1] / straight - 1) > 0.015
