@@ -279,3 +279,62 @@ def test_tendon_bent_beam_vibrates_at_the_frequency_flexwarp_modes_gives():
     f_run = curve_fit(wave, time, tip, p0=[tip[0], 0.0, freq[1]])[0][2]
     assert f_run == pytest.approx(freq[1], rel=3e-4)  # measured 6e-5
     assert abs(freq[1] / straight - 1) > 0.015
+
+
+def test_follower_moment_with_gravity_converges_to_a_reissner_rod_bvp():
+    """A uniform follower moment about local z plus the beam's weight in the same plane (gravity along -y): no
+    closed form; the tip converges at order 2 to the planar Reissner rod (extensible, shearable, with the
+    beam's EA, GA, EI) solved with scipy's solve_bvp: p' = R (e1 + v), theta' = M / EI, N' = (0, w),
+    M' = -(p' x N) - mu, N(L) = M(L) = 0."""
+    from scipy.integrate import solve_bvp
+
+    length = 0.4
+    k = ROD.stiffness(SILICONE)
+    ea, ga, ei = k[0, 0], k[1, 1], k[5, 5]
+    w, mu = SILICONE.rho * ROD.A * G, np.pi * k[5, 5] / length**2
+
+    def rates(s, y):
+        c, sn = np.cos(y[2]), np.sin(y[2])
+        e, g = (y[3] * c + y[4] * sn) / ea, (-y[3] * sn + y[4] * c) / ga
+        xp, yp = c * (1 + e) - sn * g, sn * (1 + e) + c * g
+        return np.vstack([xp, yp, y[5] / ei, 0 * s, w + 0 * s, -(xp * y[4] - yp * y[3]) - mu])
+
+    s = np.linspace(0, length, 201)
+    guess = np.zeros((6, s.size))
+    guess[0] = s
+    ref = solve_bvp(rates, lambda a, b: np.array([a[0], a[1], a[2], b[3], b[4], b[5]]), s, guess, tol=1e-10,
+                    max_nodes=100000)
+    assert ref.success
+    err = []
+    for n in (8, 16):
+        b = SceneBuilder(gravity=(0.0, -G, 0.0))
+        beam = b.add_beam((0, 0, 0), (length, 0, 0), n, ROD, SILICONE)
+        b.add_joint("rigid", None, beam.first)
+        b.add_follower_moment(beam, components=("m_z",), initial=mu)
+        model, state = b.finalize()
+        solve_static(model, state, load_steps=8, max_iter=100)
+        err.append(np.linalg.norm(state.positions[0, -1, :2] - ref.y[:2, -1]))
+        np.testing.assert_allclose(state.positions[0, :, 2], 0.0, atol=1e-12)
+    assert err[1] < 3e-4 and 3.7 < err[0] / err[1] < 4.3  # measured 1.01e-3, 2.53e-4 (tip 0.39 m from the base)
+
+
+def test_batch_where_only_some_instances_touch_equals_their_solo_runs():
+    """Three balls over spheres of different radii and places (per-instance obstacle size and pose): two land
+    at different times, one never touches; each batch instance's trajectory equals its batch-1 run, the free
+    one is ballistic."""
+    def scene(a, x):
+        b = SceneBuilder(gravity=(0.0, 0.0, -G))
+        ball = b.add_body(1.0, [1e-3] * 3, position=(0.01, 0.0, 0.4))
+        dome = b.add_obstacle("sphere", (x, 0.0, 0.0), size=a)
+        b.add_contact(ball, dome, 1e4, damping=10.0, friction=0.3, slip_velocity=1e-2, radius=0.05)
+        return b
+
+    radii, places, dt, steps = (0.3, 0.2, 0.1), (0.0, 0.0, 1.0), 2e-3, 200
+    model, state = finalize_batch([scene(a, x) for a, x in zip(radii, places)])
+    zs = simulate(model, state, dt, steps, lambda s: s.positions[:, 0])
+    for i, a in enumerate(radii):
+        m1, s1 = scene(a, places[i]).finalize()
+        np.testing.assert_allclose(zs[:, i], simulate(m1, s1, dt, steps, lambda s: s.positions[0, 0]), atol=1e-13)
+    t = dt * np.arange(1, steps + 1)
+    np.testing.assert_allclose(zs[:, 2, 2], 0.4 - 0.5 * G * t * t, atol=1e-10)  # generalized-alpha: exact for
+    assert zs[:, 0, 2].min() > 0.3 and zs[:, 1, 2].min() > 0.2  # constant acceleration; the others rest on top
