@@ -338,3 +338,122 @@ def test_batch_where_only_some_instances_touch_equals_their_solo_runs():
     t = dt * np.arange(1, steps + 1)
     np.testing.assert_allclose(zs[:, 2, 2], 0.4 - 0.5 * G * t * t, atol=1e-10)  # generalized-alpha: exact for
     assert zs[:, 0, 2].min() > 0.3 and zs[:, 1, 2].min() > 0.2  # constant acceleration; the others rest on top
+
+
+# ---------------------------------------------------------------- scene files
+ROUND_TRIP = """
+[scene]
+gravity = [0, 0, -9.81]
+
+[[body]]
+name = "bar"
+mass = 2.0
+inertia = [0.001, 0.01, 0.01]
+position = [0.0, 0.0, 0.3]
+free = true
+
+[[beam]]
+name = "rod"
+start = [1.0, 0.0, 0.05]
+end = [2.0, 0.0, 0.05]
+elements = 3
+section = { type = "circle", d = 0.02 }
+material = { E = 5e6, nu = 0.45, rho = 1100 }
+
+[[joint]]
+type = "spherical"
+parent = "ground"
+child = "rod.start"
+
+[ground]
+point = [0.0, 0.0, -0.2]
+normal = [0.1, 0.0, 1.0]
+
+[[obstacle]]
+name = "log"
+type = "capsule"
+position = [1.5, 0, -0.1]
+rotation = [1.5707963267948966, 0.0, 0.0]
+radius = 0.05
+half_length = 0.3
+
+[[obstacle]]
+name = "dome"
+type = "sphere"
+position = [0.0, 1.0, 0.0]
+radius = 0.4
+
+[[obstacle]]
+name = "wall"
+type = "plane"
+position = [3.0, 0.0, 0.0]
+normal = [-1.0, 0.0, 0.0]
+
+[[contact]]
+at = "bar"
+obstacle = "ground"
+radius = 0.02
+offset = [-0.1, 0.0, 0.0]
+end_offset = [0.3, 0.0, 0.0]
+samples = 3
+stiffness = 1e5
+damping = 30.0
+friction = 0.5
+slip_velocity = 0.01
+smoothing = 0.001
+
+[[contact]]
+at = "rod"
+obstacle = "log"
+on = "nodes"
+radius = 0.015
+stiffness = 2e4
+
+[[contact]]
+at = "rod"
+obstacle = "dome"
+stiffness = 3e5
+samples = 5
+smoothing = 2e-5
+
+[[contact]]
+at = "rod.end"
+obstacle = "wall"
+radius = 0.01
+stiffness = 7e3
+"""
+
+
+def round_trip_api():
+    b = SceneBuilder(gravity=(0.0, 0.0, -G))
+    bar = b.add_body(2.0, [0.001, 0.01, 0.01], position=(0, 0, 0.3))
+    rod = b.add_beam((1.0, 0, 0.05), (2.0, 0, 0.05), 3, Section.circle(0.02, 0.45), Material(5e6, 0.45, 1100.0))
+    b.add_joint("spherical", None, rod.first)
+    g = b.add_ground((0.0, 0.0, -0.2), (0.1, 0.0, 1.0))
+    log = b.add_obstacle("capsule", (1.5, 0, -0.1), rotation=(math.pi / 2, 0, 0), size=(0.05, 0.3))
+    dome = b.add_obstacle("sphere", (0.0, 1.0, 0.0), size=0.4)
+    from flexwarp.contact import plane_rotation
+
+    wall = b.add_obstacle("plane", (3.0, 0, 0), rotation=plane_rotation((-1.0, 0, 0)))
+    b.add_contact(bar, g, 1e5, damping=30.0, friction=0.5, slip_velocity=0.01, smoothing=1e-3, radius=0.02,
+                  offset=(-0.1, 0, 0), end_offset=(0.3, 0, 0), samples=3)
+    b.add_contact(rod, log, 2e4, on="nodes", radius=0.015)
+    b.add_contact(rod, dome, 3e5, samples=5, smoothing=2e-5)
+    b.add_contact(rod.last, wall, 7e3, radius=0.01)
+    return b
+
+
+def test_every_contact_field_of_a_scene_file_builds_the_api_model():
+    """Ground point and tilted normal, a rotated capsule, a sphere, a plane obstacle by its normal; a capsule body
+    (offset, end_offset, samples), a beam's nodes, a beam's elements with its own samples and smoothing, a beam
+    node; every law field: the contact arrays equal those of the same scene built with the Python API."""
+    from flexwarp.io.scene_loader import load_scene
+
+    b, _, _ = load_scene(ROUND_TRIP)
+    cm, ref = b.finalize()[0].contact, round_trip_api().finalize()[0].contact
+    assert (cm.n_obstacle, cm.n_npoint, cm.n_epoint) == (4, 3 + 4 + 1, 15)
+    for name, arr in ref.arrays.items():
+        np.testing.assert_allclose(getattr(cm, name).numpy(), arr.numpy(), rtol=1e-15, atol=1e-15, err_msg=name)
+    pose = cm.obstacle_pose.numpy()[0]
+    np.testing.assert_allclose(pose[0, :3, 2], np.array([0.1, 0, 1.0]) / math.hypot(0.1, 1.0), rtol=1e-14)
+    np.testing.assert_allclose(pose[1, :3, 2], [0.0, -1.0, 0.0], atol=1e-15)  # the capsule's axis along -y
