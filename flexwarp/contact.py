@@ -140,7 +140,7 @@ def plane_rotation(normal) -> np.ndarray:
     """A rotation whose local z is the unit `normal`."""
     n = _vec3("ground.normal", normal)
     if np.linalg.norm(n) < 1e-12:
-        raise InputError(f"ground.normal must be a non-zero vector, got {list(n)}")
+        raise InputError(f"ground.normal must be a non-zero vector, got {n.tolist()}")
     z = n / np.linalg.norm(n)
     x = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0.0, 1, 0])
     x = x - np.dot(x, z) * z
@@ -391,6 +391,20 @@ def contact_forces(model, state) -> dict:
     return out
 
 
+def _instances(instances, batch) -> np.ndarray:
+    """Instance indices 0..batch-1 (distinct integers), or a one-line InputError."""
+    try:
+        raw = np.asarray(instances).reshape(-1)
+        ok = raw.size > 0 and all(not isinstance(i, (bool, np.bool_)) and float(i) == int(i) for i in raw.tolist())
+    except (TypeError, ValueError):
+        ok = False
+    idx = raw.astype(np.int64) if ok else np.zeros(0, np.int64)
+    if not ok or idx.min() < 0 or idx.max() >= batch or len(set(idx.tolist())) != idx.size:
+        raise InputError(f"set_obstacle_pose: instances must be distinct instance indices 0..{batch - 1}, "
+                         f"got {instances!r}")
+    return idx
+
+
 def set_obstacle_pose(model, obstacle: int, position, rotation=None, instances=None):
     """Moves obstacle `obstacle` of the given instances (default: all) in place, so that solver graphs captured
     before see the move: position (3,) or one per instance (len(instances), 3) [m]; rotation None (kept), a
@@ -398,8 +412,12 @@ def set_obstacle_pose(model, obstacle: int, position, rotation=None, instances=N
     cm = model.contact
     if cm is None or not (isinstance(obstacle, (int, np.integer)) and 0 <= obstacle < cm.n_obstacle):
         raise InputError(f"set_obstacle_pose: obstacle must be an obstacle index of the model, got {obstacle!r}")
-    idx = np.arange(model.batch) if instances is None else np.asarray(instances, dtype=np.int64).reshape(-1)
-    pos = np.broadcast_to(np.asarray(position, dtype=np.float64), (len(idx), 3))
+    idx = np.arange(model.batch) if instances is None else _instances(instances, model.batch)
+    try:
+        pos = np.broadcast_to(np.asarray(position, dtype=np.float64), (len(idx), 3))
+    except (TypeError, ValueError):
+        raise InputError(f"set_obstacle_pose: position must be 3 numbers or one row of 3 per instance "
+                         f"({len(idx)}, 3) [m], got {position!r}") from None
     rot = None if rotation is None else _rotation(rotation)
     poses = cm.obstacle_pose.numpy()
     for k, i in enumerate(idx):

@@ -457,3 +457,28 @@ def test_every_contact_field_of_a_scene_file_builds_the_api_model():
     pose = cm.obstacle_pose.numpy()[0]
     np.testing.assert_allclose(pose[0, :3, 2], np.array([0.1, 0, 1.0]) / math.hypot(0.1, 1.0), rtol=1e-14)
     np.testing.assert_allclose(pose[1, :3, 2], [0.0, -1.0, 0.0], atol=1e-15)  # the capsule's axis along -y
+
+
+@pytest.mark.parametrize("kw,text", [
+    (dict(instances=[5]), "instances must be distinct instance indices 0..1, got [5]"),
+    (dict(instances=[-1]), "instances must be distinct instance indices 0..1, got [-1]"),
+    (dict(instances=[0.5]), "instances must be distinct instance indices 0..1"),
+    (dict(instances=[1, 1]), "instances must be distinct instance indices 0..1"),
+    (dict(position=[[0, 0, 0]] * 3), "position must be 3 numbers or one row of 3 per instance (2, 3) [m]"),
+    (dict(position="x"), "position must be 3 numbers or one row of 3 per instance"),
+])
+def test_bad_obstacle_moves_are_one_line(kw, text):
+    """Found here: an out-of-range instance raised IndexError, -1 silently moved the last instance, a position of
+    the wrong shape or a string raised ValueError; each is now one InputError line, and nothing moves."""
+    from flexwarp.contact import set_obstacle_pose
+    from flexwarp.errors import InputError
+
+    b = SceneBuilder()
+    ball = b.add_body(1.0, [0.1] * 3)
+    b.add_contact(ball, b.add_ground(), 1e3, radius=0.1)
+    model, _ = b.finalize(batch=2)
+    before = model.contact.obstacle_pose.numpy().copy()
+    with pytest.raises(InputError) as e:
+        set_obstacle_pose(model, 0, **({"position": [0, 0, 1.0]} | kw))
+    assert text in str(e.value) and "\n" not in str(e.value)
+    np.testing.assert_array_equal(model.contact.obstacle_pose.numpy(), before)

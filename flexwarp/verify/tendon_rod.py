@@ -11,7 +11,8 @@ body frame, with pb = u x r + r' + v (R&W Eq. 9-17):
     [[K_se + A, G], [B, K_bt + H]] [v'; u'] = [-u~ K_se (v - e1) - a;  -u~ K_bt u - v~ K_se (v - e1) - b]
 
 summed over tendons; p' = R v, R' = R u~. At the tip, K_se (v - e1) = -tau t and K_bt u = r x (-tau t) (the
-termination's point load, t = pb / |pb|), plus an optional dead tip load F: K_se (v - e1) += R^T F. Nothing here uses flexwarp's beam, tendon kernel or SE(3) algebra.
+termination's point load, t = pb / |pb|), plus an optional dead tip load F: K_se (v - e1) += R^T F. Nothing
+here uses flexwarp's beam, tendon kernel or SE(3) algebra.
 """
 from __future__ import annotations
 
