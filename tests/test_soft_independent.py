@@ -482,3 +482,35 @@ def test_bad_obstacle_moves_are_one_line(kw, text):
         set_obstacle_pose(model, 0, **({"position": [0, 0, 1.0]} | kw))
     assert text in str(e.value) and "\n" not in str(e.value)
     np.testing.assert_array_equal(model.contact.obstacle_pose.numpy(), before)
+
+
+def test_tendon_on_a_precurved_twisted_beam_gives_the_exact_helicoid():
+    """A beam with a curved reference (kappa_z = 2 1/m), rest strain inputs of torsion and kappa_y, and a straight
+    tendon at (0, r) (the beam's nodes do not start at node 0): the tendon spirals in the world, yet a uniform
+    helicoid is an exact continuum equilibrium, with internal wrench -T [t; r x t], t = (v + u x r)/|v + u x r|
+    constant in the section frame (n' + u x n = -T u x t and the moment balance hold by the Jacobi identity).
+    Its strain solves K (eps - eps0 - u) = -T [t; r x t] (scipy fsolve); the nodes lie on it at 6 elements."""
+    from scipy.optimize import fsolve
+
+    n, length, r, t, k0, kx, ky = 6, 0.6, 0.006, 1.2, 2.0, 0.7, 1.5
+    k, rv = ROD.stiffness(SILICONE), np.array([0.0, 0.0, r])
+    eps0 = np.array([1.0, 0, 0, 0, 0, k0])
+    ref = eps0 + np.array([0, 0, 0, kx, ky, 0])
+
+    def balance(e):
+        a = e[:3] + np.cross(e[3:], rv)
+        return k @ (e - ref) + t * np.concatenate([a, np.cross(rv, a)]) / np.linalg.norm(a)
+
+    eps = fsolve(balance, ref, xtol=1e-13)
+    assert np.abs(balance(eps)).max() < 1e-12 and abs(eps[1]) > 3e-5  # the tendon's tangent leaves e1: shear
+    b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+    b.add_joint("rigid", None, b.add_body(0.1, [1e-4] * 3))
+    le = length / n
+    beam = b.add_beam_from_poses([se3np.exp(eps0 * le * i) for i in range(n + 1)], ROD, SILICONE)
+    b.add_joint("rigid", None, beam.first)
+    b.add_tendon(beam, offset=(0.0, r), tension=t)
+    b.add_rest_strain(beam, components=("kappa_x", "kappa_y"), initial=[kx, ky])
+    model, state = b.finalize()
+    solve_static(model, state, load_steps=8, max_iter=100)
+    np.testing.assert_allclose(state.pose.numpy()[0, 1:], [se3np.exp(eps * le * i) for i in range(n + 1)],
+                               atol=1e-12)
