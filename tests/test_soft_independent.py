@@ -514,3 +514,23 @@ def test_tendon_on_a_precurved_twisted_beam_gives_the_exact_helicoid():
     solve_static(model, state, load_steps=8, max_iter=100)
     np.testing.assert_allclose(state.pose.numpy()[0, 1:], [se3np.exp(eps * le * i) for i in range(n + 1)],
                                atol=1e-12)
+
+
+def test_hunt_crossley_restitution_matches_its_closed_form():
+    """Without gravity and with a vanishing smoothing length the law is N = k delta (1 + c delta_dot); its phase
+    plane integrates to m/c^2 [c v - ln(1 + c v)] + k delta^2/2 = const, so the restitution e is independent of
+    k and m: c v0 - ln(1 + c v0) = -c e v0 - ln(1 - c e v0) (Hunt & Crossley 1975). Here c v0 = 0.6, e = 0.712."""
+    m, r, k, d0, c, v0 = 1.0, 0.05, 1e4, 1e-6, 0.3, 2.0
+    lhs = c * v0 - math.log(1 + c * v0)
+    e_closed = bisect(lambda e: -c * e * v0 - math.log(1 - c * e * v0) - lhs, 0.0, 1.0)
+    out = []
+    for dt in (4e-4, 1e-4):
+        b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+        ball = b.add_body(m, [0.4 * m * r * r] * 3, position=(0.0, 0.0, r + 1e-3))
+        b.add_contact(ball, b.add_ground(), k, damping=c, smoothing=d0, radius=r)
+        b.set_velocity(ball, [0, 0, -v0, 0, 0, 0])
+        model, state = b.finalize()
+        simulate(model, state, dt, round(0.05 / dt))
+        out.append(state.v.numpy()[0, 2] / v0 - e_closed)
+    assert e_closed == pytest.approx(0.71195, abs=1e-5)
+    assert abs(out[1]) < 3e-5 and abs(out[1]) < abs(out[0]) / 4  # measured 1.3e-4, 1.6e-5 (3.4e-6 at 5e-5 s)
