@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from flexwarp import se3np
-from flexwarp.actuation import set_tendon_tension
+from flexwarp.actuation import set_strain_input, set_tendon_tension
 from flexwarp.builder import SceneBuilder, finalize_batch
 from flexwarp.contact import contact_forces
 from flexwarp.sections import Material, Section
@@ -534,3 +534,35 @@ def test_hunt_crossley_restitution_matches_its_closed_form():
         out.append(state.v.numpy()[0, 2] / v0 - e_closed)
     assert e_closed == pytest.approx(0.71195, abs=1e-5)
     assert abs(out[1]) < 3e-5 and abs(out[1]) < abs(out[0]) / 4  # measured 1.3e-4, 1.6e-5 (3.4e-6 at 5e-5 s)
+
+
+def test_free_beam_driven_by_tendons_and_rest_strain_keeps_zero_momentum():
+    """A free beam in space (no joint, no gravity) driven by a helical tendon and rest torsion/curvature inputs
+    that change every step: the actuation is internal, so linear and angular momentum (from the lumped node
+    masses) stay zero up to the integrator's O(h^2) drift (the same order it has for a free spinning beam)."""
+    def momentum(model, state):
+        mass, pose, v = model.node_mass.numpy()[0], state.pose.numpy()[0], state.v.numpy()[0]
+        p_i = np.array([pose[i, :3, :3] @ (mass[i] @ v[6 * i : 6 * i + 6])[:3] for i in range(model.n_node)])
+        ang = sum(np.cross(pose[i, :3, 3], p_i[i]) + pose[i, :3, :3] @ (mass[i] @ v[6 * i : 6 * i + 6])[3:]
+                  for i in range(model.n_node))
+        return p_i.sum(0), ang, np.abs(p_i).sum()
+
+    drift = []
+    for dt in (4e-3, 2e-3):
+        b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+        beam = b.add_beam((0, 0, 0), (0.4, 0.05, 0), 6, ROD, SILICONE)
+        b.add_tendon(beam, offsets=[(0.006 * math.cos(k), 0.006 * math.sin(k)) for k in range(7)])
+        b.add_rest_strain(beam, components=("kappa_x", "kappa_z"), elements=[1, 2])
+        model, state = b.finalize()
+        sim = GeneralizedAlpha(model, SolverOptions(dt=dt))
+        sim.initialize(state)
+        worst, scale = 0.0, 0.0
+        for k in range(round(0.4 / dt)):
+            t = (k + 1) * dt
+            set_tendon_tension(model, state, 0.5 * math.sin(8 * t) ** 2)
+            set_strain_input(model, state, [3 * math.sin(5 * t), 2 * math.sin(3 * t)])
+            sim.step(state)
+            lin, ang, parts = momentum(model, state)
+            worst, scale = max(worst, np.abs(lin).max(), np.abs(ang).max() / 0.4), max(scale, parts)
+        drift.append(worst / scale)
+    assert drift[1] < 1e-4 and drift[0] / drift[1] > 2.7, drift  # measured 4.2e-5, 1.4e-5 of sum |p_i|
