@@ -566,3 +566,22 @@ def test_free_beam_driven_by_tendons_and_rest_strain_keeps_zero_momentum():
             worst, scale = max(worst, np.abs(lin).max(), np.abs(ang).max() / 0.4), max(scale, parts)
         drift.append(worst / scale)
     assert drift[1] < 1e-4 and drift[0] / drift[1] > 2.7, drift  # measured 4.2e-5, 1.4e-5 of sum |p_i|
+
+
+def test_modes_of_a_ball_resting_on_the_ground_are_those_of_its_contact_spring():
+    """A 2 kg ball settled on the ground (linear branch of (13.2)): flexwarp.modes gives five rigid modes and the
+    vertical one at sqrt(k/m)/2pi; damped_modes the roots of m s^2 + c W s + k (the Hunt-Crossley damping
+    linearised at rest: dN/d delta_dot = c f_n = c W)."""
+    import flexwarp
+
+    m, r, k, d0, c = 2.0, 0.05, 1e4, 1e-4, 5.0
+    b = SceneBuilder(gravity=(0.0, 0.0, -G))
+    ball = b.add_body(m, [0.01, 0.02, 0.03], position=(0.0, 0.0, r - 0.002))
+    b.add_contact(ball, b.add_ground(), k, radius=r, smoothing=d0, damping=c)
+    model, state = b.finalize()
+    simulate(model, state, 2e-3, 1500)
+    freq = flexwarp.modes(model, state, count=6, include_rigid=True).frequencies[0]
+    np.testing.assert_allclose(freq, [0, 0, 0, 0, 0, math.sqrt(k / m) / (2 * math.pi)], rtol=1e-9, atol=1e-9)
+    root = np.roots([m, c * m * G, k])
+    eig = flexwarp.damped_modes(model, state, count=1).eigenvalues[0, 0]
+    assert abs(eig - root[np.argmax(root.imag)]) < 1e-8 * abs(eig)
