@@ -585,3 +585,33 @@ def test_modes_of_a_ball_resting_on_the_ground_are_those_of_its_contact_spring()
     root = np.roots([m, c * m * G, k])
     eig = flexwarp.damped_modes(model, state, count=1).eigenvalues[0, 0]
     assert abs(eig - root[np.argmax(root.imag)]) < 1e-8 * abs(eig)
+
+
+@pytest.mark.parametrize("old,new,field,text", [
+    ("tension = 1.5", "tension = -1.5", "tendon[0].tension", "expected a number >= 0 [N], got -1.5"),
+    ("tension = 1.5", "tension = nan", "tendon[0].tension", "expected a finite number [N], got nan"),
+    ("offset = [0.0, 0.008]", "offset = [0.0, 0.012]", "tendon[0].offset", "inside the section"),
+    ("offset = [0.0, 0.008]", "offset = [0.0]", "tendon[0].offset", "a list of 2 numbers (y, z) [m], got [0.0]"),
+    ("offset = [0.0, 0.008]", "offsets = [[0.0, 0.0]]", "tendon[0].offsets", "a list of 5 (y, z) pairs"),
+    ("offset = [0.0, 0.008]", "offsets = [[0.0, 0.0], [0.0, 0.03], [0, 0], [0, 0], [0, 0]]", "tendon[0].offsets[1]",
+     "got [0.0, 0.03]"),
+    ('end = "arm.node2"', 'end = "arm.start"', "tendon[1].end", "cannot end where it starts"),
+    ('end = "arm.node2"', 'end = "arm.node9"', "tendon[1].end", "k = 0..4, got 'arm.node9'"),
+    ("radius = 0.006", "radius = -0.006", "tendon[1].helix.radius", "expected a number >= 0 [m], got -0.006"),
+    ("radius = 0.006", "radius = 0.02", "tendon[1].helix", "0.02 m beyond the section's outer radius 0.01 m"),
+    ("turns = 0.5", "turns = inf", "tendon[1].helix.turns", "expected a finite number, got inf"),
+    ('name = "straight"', 'name = "tendon1"', "tendon[1].name", "duplicate tendon name 'tendon1'"),
+])
+def test_bad_scene_tendons_name_line_field_and_value(old, new, field, text):
+    """The one-line located errors of [[tendon]] (tests/test_tendons.py's version of this check asserts inside
+    the pytest.raises block, after the raising call, so its message checks never run)."""
+    from test_tendons import SCENE
+
+    from flexwarp.errors import InputError
+    from flexwarp.io.scene_loader import load_scene
+
+    assert old in SCENE
+    with pytest.raises(InputError) as e:
+        load_scene(SCENE.replace(old, new, 1))
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith("<scene>:") and f" {field}: " in msg and text in msg, msg
