@@ -177,8 +177,11 @@ def _body_points(builder, node, radius, offset, end_offset, samples):
     if end_offset is None:
         return [(int(node), c0, r)], []
     c1 = _vec3("contact.end_offset", end_offset)
-    if samples < 2 or np.linalg.norm(c1 - c0) <= 0:
-        raise InputError(f"contact: a capsule needs samples >= 2 and end_offset != offset, got samples {samples}")
+    if np.linalg.norm(c1 - c0) <= 0:
+        raise InputError(f"contact.end_offset: a capsule's end_offset must differ from its offset, got "
+                         f"{c1.tolist()}")
+    if samples < 2:
+        raise InputError(f"contact.samples: a capsule needs samples >= 2 (its end spheres), got {samples}")
     return [(int(node), c0 + (c1 - c0) * k / (samples - 1), r) for k in range(samples)], []
 
 

@@ -615,3 +615,22 @@ def test_bad_scene_tendons_name_line_field_and_value(old, new, field, text):
         load_scene(SCENE.replace(old, new, 1))
     msg = str(e.value)
     assert "\n" not in msg and msg.startswith("<scene>:") and f" {field}: " in msg and text in msg, msg
+
+
+@pytest.mark.parametrize("new,text", [
+    ("end_offset = [0, 0, 0]", "contact[0].end_offset: a capsule's end_offset must differ from its offset, got "
+                               "[0.0, 0.0, 0.0]"),
+    ("end_offset = [0, 0, 0.1]\nsamples = 1", "contact[0].samples: a capsule needs samples >= 2 (its end spheres), "
+                                              "got 1"),
+])
+def test_bad_capsule_contact_names_its_field(new, text):
+    """Found here: a degenerate body capsule was reported as "contact[0]: contact: a capsule needs samples >= 2
+    and end_offset != offset, got samples 2" (neither the field nor the value at fault); now each is named."""
+    from test_contact_scene import SCENE
+
+    from flexwarp.errors import InputError
+    from flexwarp.io.scene_loader import load_scene
+
+    with pytest.raises(InputError) as e:
+        load_scene(SCENE.replace("stiffness = 1e4", "stiffness = 1e4\n" + new, 1))
+    assert text in str(e.value) and "\n" not in str(e.value), str(e.value)
