@@ -618,10 +618,10 @@ def test_bad_scene_tendons_name_line_field_and_value(old, new, field, text):
 
 
 @pytest.mark.parametrize("new,text", [
-    ("end_offset = [0, 0, 0]", "contact[0].end_offset: a capsule's end_offset must differ from its offset, got "
-                               "[0.0, 0.0, 0.0]"),
-    ("end_offset = [0, 0, 0.1]\nsamples = 1", "contact[0].samples: a capsule needs samples >= 2 (its end spheres), "
-                                              "got 1"),
+    ("end_offset = [0, 0, 0]",
+     "contact[0]: contact.end_offset: a capsule's end_offset must differ from its offset, got [0.0, 0.0, 0.0]"),
+    ("end_offset = [0, 0, 0.1]\nsamples = 1",
+     "contact[0]: contact.samples: a capsule needs samples >= 2 (its end spheres), got 1"),
 ])
 def test_bad_capsule_contact_names_its_field(new, text):
     """Found here: a degenerate body capsule was reported as "contact[0]: contact: a capsule needs samples >= 2
