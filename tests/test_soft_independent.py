@@ -634,3 +634,28 @@ def test_bad_capsule_contact_names_its_field(new, text):
     with pytest.raises(InputError) as e:
         load_scene(SCENE.replace("stiffness = 1e4", "stiffness = 1e4\n" + new, 1))
     assert text in str(e.value) and "\n" not in str(e.value), str(e.value)
+
+
+def test_per_instance_friction_in_one_batch_sticks_or_slides_each_as_its_own():
+    """Two balls on one 20-degree incline in a batch, mu = 0.5 (sticks: creeps at v_s q / sqrt(1 - q^2),
+    q = tan(theta)/mu) and mu = 0.2 (slides at g (sin - mu cos)): the per-instance law parameters keep each
+    instance's own behaviour."""
+    th, vs, dt, k, d0, r = math.radians(20.0), 1e-3, 2e-3, 1e5, 1e-4, 0.05
+    n = np.array([-math.sin(th), 0.0, math.cos(th)])
+    down = np.array([-math.cos(th), 0.0, -math.sin(th)])
+
+    def scene(mu):
+        b = SceneBuilder(gravity=(0.0, 0.0, -G))
+        ball = b.add_body(1.0, [1e-3] * 3, position=n * (r - G * math.cos(th) / k - 0.5 * d0))
+        b.add_contact(ball, b.add_ground(normal=n), k, damping=20.0, friction=mu, slip_velocity=vs, smoothing=d0,
+                      radius=r)
+        return b
+
+    model, state = finalize_batch([scene(0.5), scene(0.2)])
+    assert model.contact.npoint_param.shape == (2, 1)
+    vel = simulate(model, state, dt, 250, lambda s: s.v.numpy()[:, :3] @ down)
+    q = math.tan(th) / 0.5
+    assert vel[-1, 0] == pytest.approx(vs * q / math.sqrt(1 - q * q), rel=1e-6)
+    t = dt * np.arange(1, 251)
+    assert np.polyfit(t[t > 0.1], vel[t > 0.1, 1], 1)[0] == pytest.approx(G * (math.sin(th) - 0.2 * math.cos(th)),
+                                                                          rel=1e-5)
