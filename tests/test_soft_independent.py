@@ -659,3 +659,65 @@ def test_per_instance_friction_in_one_batch_sticks_or_slides_each_as_its_own():
     t = dt * np.arange(1, 251)
     assert np.polyfit(t[t > 0.1], vel[t > 0.1, 1], 1)[0] == pytest.approx(G * (math.sin(th) - 0.2 * math.cos(th)),
                                                                           rel=1e-5)
+
+
+def two_segment_tendon_rod(length, mid, stiffness, tension, route, tip_force, steps=4):
+    """Rucker-Webster rod (flexwarp/verify/tendon_rod.py's rates) with a tendon terminating at s = mid: two
+    segments mapped onto [0, 1] and solved together; at the termination n(mid-) - n(mid+) = -T t and
+    m(mid-) - m(mid+) = r x (-T t) (its point load), at the tip n = R^T F, m = 0. Returns (p(mid), p(L))."""
+    from scipy.integrate import solve_bvp
+
+    from flexwarp.verify.tendon_rod import _rates
+
+    kse, kbt, e1 = stiffness[:3, :3], stiffness[3:, 3:], np.array([1.0, 0.0, 0.0])
+    sig = np.linspace(0, 1, 41)
+    y = np.zeros((36, sig.size))
+    y[0], y[18] = mid * sig, mid + (length - mid) * sig
+    for o in (0, 18):
+        y[o + 3 : o + 12], y[o + 12] = np.eye(3).reshape(-1, 1), 1.0
+    for j in range(1, steps + 1):
+        tk, fk = tension * j / steps, np.asarray(tip_force) * j / steps
+
+        def fun(sg, yy, tk=tk):
+            return np.vstack([mid * _rates(mid * sg, yy[:18], kse, kbt, [(tk, route)]),
+                              (length - mid) * _rates(mid + (length - mid) * sg, yy[18:], kse, kbt, [])])
+
+        def bc(ya, yb, tk=tk, fk=fk):
+            v, u = yb[12:15], yb[15:18]
+            rr, rd, _ = (x[0] for x in route(np.array([mid])))
+            t = np.cross(u, rr) + rd + v
+            t /= np.linalg.norm(t)
+            return np.concatenate([ya[:3], ya[3:12] - np.eye(3).reshape(-1), ya[18:30] - yb[:12],
+                                   kse @ (v - e1) - kse @ (ya[30:33] - e1) + tk * t,
+                                   kbt @ u - kbt @ ya[33:36] + np.cross(rr, tk * t),
+                                   kse @ (yb[30:33] - e1) - yb[21:30].reshape(3, 3).T @ fk, kbt @ yb[33:36]])
+
+        sol = solve_bvp(fun, bc, sig, y, tol=1e-9, max_nodes=50000)
+        assert sol.success, sol.message
+        sig, y = sol.x, sol.y
+    return y[0:3, -1], y[18:21, -1]
+
+
+def test_tendon_ending_mid_beam_under_a_tip_load_converges_to_a_two_segment_rod_bvp():
+    """A straight tendon terminating at mid-length plus a dead tip load across the bending plane: the mid node
+    and the tip converge at order 2 to the Rucker-Webster rod with the termination's point load at s = L/2."""
+    from flexwarp.verify.tendon_rod import HelicalRoute
+
+    length, r, t, force = 0.4, 0.006, 0.3, np.array([0.0, 0.0, -0.03])
+    p_mid, p_tip = two_segment_tendon_rod(length, length / 2, ROD.stiffness(SILICONE), t,
+                                          HelicalRoute(r, 0.0, 0.0, length), force)
+    err = []
+    for n in (6, 12):
+        b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+        beam = b.add_beam((0, 0, 0), (length, 0, 0), n, ROD, SILICONE)
+        b.add_joint("rigid", None, beam.first)
+        b.add_tendon(beam, offset=(r, 0.0), end=beam.nodes[n // 2], tension=t)
+        b.add_load(beam.last, force=force)
+        model, state = b.finalize()
+        solve_static(model, state, load_steps=8, max_iter=100)
+        pos = state.positions[0]
+        err.append([np.linalg.norm(pos[-1] - p_tip), np.linalg.norm(pos[n // 2] - p_mid)])
+    err = np.array(err)
+    assert p_tip[1] > 0.01 and p_tip[2] < -0.07  # both loads matter
+    assert np.all(err[1] < 1.5e-4) and np.all((err[0] / err[1] > 3.7) & (err[0] / err[1] < 4.3)), err
+    # measured: tip 5.27e-4, 1.32e-4; mid node 2.72e-4, 6.8e-5
