@@ -111,3 +111,43 @@ def test_bad_contact_input_names_file_field_and_value(tmp_path, old, new, expect
     with pytest.raises(InputError, match=expect.replace("{line}", str(line))) as e:
         load_scene(p)
     assert "\n" not in str(e.value)
+
+
+FREE_BEAM = """
+[[beam]]
+name = "rod"
+start = [0.0, 0.0, 0.0101]
+end = [0.5, 0.0, 0.0101]
+elements = 5
+section = { type = "circle", d = 0.02 }
+material = { E = 1e7, nu = 0.4, rho = 1100 }
+free = true
+
+[ground]
+
+[[contact]]
+at = "rod"
+obstacle = "ground"
+stiffness = 1e5
+damping = 1.0
+"""
+
+
+def test_free_beam_held_only_by_contact_settles_carrying_its_weight(device):
+    """[[beam]] free = true: a beam no joint ties to ground loads from a scene file (refused without it) and, dropped
+    on the ground, ends carrying its weight rho A L g through the contact (statics of the free body)."""
+    from flexwarp.contact import contact_forces
+    from flexwarp.solver import GeneralizedAlpha, SolverOptions
+
+    with pytest.raises(InputError, match="reaches ground"):
+        load_scene(FREE_BEAM.replace("free = true\n", ""))
+    builder, _, _ = load_scene(FREE_BEAM)
+    model, state = builder.finalize(device=device)
+    sim = GeneralizedAlpha(model, SolverOptions(dt=2e-3, rho_inf=0.5))
+    sim.initialize(state)
+    for _ in range(1000):
+        sim.step(state)
+    assert int(state.status.numpy()[0]) == 0
+    weight = 1100 * np.pi * 0.01 ** 2 * 0.5 * 9.81
+    total = contact_forces(model, state)["total"][0]
+    np.testing.assert_allclose(total, [0.0, 0.0, weight], atol=1e-3 * weight)

@@ -114,6 +114,8 @@ BEAM = Table("beam", (
     Field("start_at", "node reference", "", OPTIONAL, doc="attach the start to an existing node: shared if it sits at "
                                                           "the start point with the beam's frame, else welded"),
     Field("end_at", "node reference", "", OPTIONAL, doc="the same for the end"),
+    Field("free", "bool", "", False, doc="allow a beam (and what hangs on it) that no joint ties to ground, e.g. one "
+                                         "held only by contact"),
 ), doc="A straight beam of `elements` two-node SE(3) elements; local x runs from `start` to `end`.", array=True)
 
 MASS = Table("mass", (

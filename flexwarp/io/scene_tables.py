@@ -142,6 +142,8 @@ def _read_beam(sc, i, it):
     beam = ctx.wrap(w, b.add_beam_from_poses, poses, sec, mat, s_node, e_node, name)
     sc.define(w, name, ("beam", beam))
     sc.attached.update(beam.nodes)
+    if f["free"]:
+        sc.free_nodes.add(beam.first)
     for end, at, own, node in (("start", a0, s_node, beam.first), ("end", a1, e_node, beam.last)):
         if at is not None and own is None:  # weld the beam end to the named node
             ctx.wrap(w / f"{end}_at", b.add_joint, "rigid", at, node,
