@@ -201,3 +201,25 @@ def test_retry_is_bitwise_inert_when_no_instance_fails(device):
         outs.append(state.to_numpy())
     for name in outs[0]:
         np.testing.assert_array_equal(outs[0][name], outs[1][name], err_msg=name)
+
+
+# ---- statics with a joint: a beam on a revolute hinge with a torsional spring, a tip moment ----
+@pytest.mark.parametrize("method", ["line_search", "arc_length"])
+def test_hinge_spring_and_beam_under_a_tip_moment_match_the_closed_form(method, device):
+    """The moment M is carried by the hinge spring (k (theta - rest) = M) and bends the beam into an arc of
+    curvature M / EI: the nodes lie on that arc turned by theta (exact for the SE(3) element)."""
+    k_hinge, rest, moment, n = 4.0, 0.2, 2.0, 6
+    b = SceneBuilder(gravity=(0, 0, 0))
+    k = np.diag([1e4, 1e4 / 2.6, 1e4 / 2.6, 1.0, 1.0, 1.0])
+    b.add_beam((0, 0, 0), (1.0, 0, 0), n, Section.user(k, np.eye(6)), None)
+    b.add_joint("revolute", None, 0, position=(0, 0, 0), axis=(0, 0, 1), stiffness=k_hinge, rest=rest)
+    b.add_load(n, moment=(0, 0, moment))
+    model, state = b.finalize(device=device)
+    res = solve_static(model, state, load_steps=4, method=method)
+    assert res.converged.all()
+    theta = rest + moment / k_hinge
+    assert state.q.numpy()[0, 0] == pytest.approx(theta, abs=1e-12)
+    s = np.linspace(0.0, 1.0, n + 1)
+    arc = np.stack([np.sin(moment * s), 1 - np.cos(moment * s)], axis=1) / moment
+    turn = np.array([[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]])
+    np.testing.assert_allclose(state.pose.numpy()[0, :, :2, 3], arc @ turn.T, atol=1e-12)
