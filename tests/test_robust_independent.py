@@ -223,3 +223,45 @@ def test_hinge_spring_and_beam_under_a_tip_moment_match_the_closed_form(method, 
     arc = np.stack([np.sin(moment * s), 1 - np.cos(moment * s)], axis=1) / moment
     turn = np.array([[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]])
     np.testing.assert_allclose(state.pose.numpy()[0, :, :2, 3], arc @ turn.T, atol=1e-12)
+
+
+# ---- ZV / ZVD shapers on a damped oscillator, against SciPy's ODE solve ----
+def shaped_step_residual(shaper, omega, zeta, t_after=3.0):
+    """x'' + 2 zeta omega x' + omega^2 x = omega^2 u(t), u the shaped unit step, integrated by SciPy piecewise
+    between impulses; returns the amplitude of x - 1 after the last impulse, measured at t_N by fitting
+    exp(-sigma (t - t_N)) (a cos + b sin)(omega_d (t - t_N)) to the samples."""
+    from scipy.integrate import solve_ivp
+
+    times, amps = list(shaper.times), list(shaper.amplitudes)
+    y, u = np.zeros(2), 0.0
+    edges = times + [times[-1] + t_after]
+    for i in range(len(times)):
+        u += amps[i]
+        f = (lambda uu: lambda t, s: [s[1], omega ** 2 * (uu - s[0]) - 2 * zeta * omega * s[1]])(u)
+        t_eval = np.linspace(edges[i], edges[i + 1], 400) if i == len(times) - 1 else None
+        sol = solve_ivp(f, (edges[i], edges[i + 1]), y, rtol=1e-12, atol=1e-14, method="DOP853", t_eval=t_eval)
+        y = sol.y[:, -1]
+    tau = sol.t - times[-1]
+    wd, sigma = omega * math.sqrt(1 - zeta ** 2), zeta * omega
+    basis = np.exp(-sigma * tau)[:, None] * np.stack([np.cos(wd * tau), np.sin(wd * tau)], axis=1)
+    coef, *_ = np.linalg.lstsq(basis, sol.y[0] - 1.0, rcond=None)
+    return math.hypot(*coef)
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.1])
+def test_shapers_leave_no_residual_at_design_and_residual_ratio_matches_the_ode(zeta):
+    from flexwarp.control.shapers import residual_ratio, zv, zvd
+
+    f = 1.3  # Hz
+    w = 2 * math.pi * f
+    unshaped = shaped_step_residual(zv(f, zeta).__class__(np.array([0.0]), np.array([1.0])), w, zeta)
+    for make in (zv, zvd):
+        sh = make(f, zeta)
+        assert shaped_step_residual(sh, w, zeta) < 1e-8 * unshaped  # zero vibration at the design point
+        for mis in (0.8, 1.25):  # a mismatched plant: V against a unit step at the last impulse time
+            measured = shaped_step_residual(sh, mis * w, zeta) / shaped_step_residual(
+                sh.__class__(np.array([0.0]), np.array([1.0])), mis * w, zeta)
+            assert float(residual_ratio(sh, mis * w, zeta)) == pytest.approx(measured, rel=1e-6)
+    # ZVD is flat at the design point: V ~ (delta omega)^2 x const for ZV, ~ (delta omega)^2 for ZVD -> ratio
+    small = 1.02 * w
+    assert shaped_step_residual(zvd(f, zeta), small, zeta) < 0.05 * shaped_step_residual(zv(f, zeta), small, zeta)
