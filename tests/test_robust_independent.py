@@ -265,3 +265,42 @@ def test_shapers_leave_no_residual_at_design_and_residual_ratio_matches_the_ode(
     # ZVD is flat at the design point: V ~ (delta omega)^2 x const for ZV, ~ (delta omega)^2 for ZVD -> ratio
     small = 1.02 * w
     assert shaped_step_residual(zvd(f, zeta), small, zeta) < 0.05 * shaped_step_residual(zv(f, zeta), small, zeta)
+
+
+# ---- Replicator: heterogeneous plants, K = 1 and K = 4 ----
+def slider_builder(mass, stiffness, rate):
+    b = SceneBuilder(gravity=(0, 0, -9.81))
+    body = b.add_body(mass, [0.1, 0.2, 0.3], position=(0.0, 0.0, 0.0))
+    b.add_joint("prismatic", None, body, position=(0, 0, 0), axis=(1, 0, 0), stiffness=stiffness, damping=0.3,
+                initial_rate=rate)
+    return b
+
+
+@pytest.mark.parametrize("k", [1, 4])
+def test_replicator_copies_a_heterogeneous_plant_batch_and_the_copies_step_like_their_plants(k, device):
+    from dataclasses import fields
+
+    from flexwarp.builder import finalize_batch
+    from flexwarp.control.replicate import Replicator
+
+    params = [(1.0, 10.0, 0.5), (2.5, 40.0, -0.2), (0.7, 3.0, 1.1)]
+    plant_m, plant = finalize_batch([slider_builder(*p) for p in params], device=device)
+    ctrl_m, ctrl = finalize_batch([slider_builder(*p) for p in params for _ in range(k)], device=device)
+    opts = SolverOptions(dt=0.01, rho_inf=0.8)
+    sim_p, sim_c = GeneralizedAlpha(plant_m, opts), GeneralizedAlpha(ctrl_m, opts)
+    sim_p.initialize(plant)
+    sim_c.initialize(ctrl)
+    for _ in range(7):
+        sim_p.step(plant)
+    rep = Replicator(plant, ctrl, k)
+    rep(plant, ctrl)
+    for f in fields(plant):
+        a, c = getattr(plant, f.name).numpy(), getattr(ctrl, f.name).numpy()
+        np.testing.assert_array_equal(np.repeat(a, k, axis=0), c, err_msg=f.name)
+    for _ in range(5):
+        sim_p.step(plant)
+        sim_c.step(ctrl)
+    for name in ("pose", "q", "v", "vdot", "a", "lam"):
+        a, c = getattr(plant, name).numpy(), getattr(ctrl, name).numpy()
+        np.testing.assert_array_equal(np.repeat(a, k, axis=0), c, err_msg=name)
+    assert len({float(x) for x in plant.q.numpy()[:, 0]}) == 3  # the plants do differ
