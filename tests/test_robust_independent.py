@@ -304,3 +304,60 @@ def test_replicator_copies_a_heterogeneous_plant_batch_and_the_copies_step_like_
         a, c = getattr(plant, name).numpy(), getattr(ctrl, name).numpy()
         np.testing.assert_array_equal(np.repeat(a, k, axis=0), c, err_msg=name)
     assert len({float(x) for x in plant.q.numpy()[:, 0]}) == 3  # the plants do differ
+
+
+# ---- MPPI on a 1-D double integrator: the iterated update reaches the LQ optimum ----
+H_DI, DT_DI, R_DI = 10, 0.1, 0.1
+
+
+class DoubleIntegratorRollouts:
+    """What MPPI asks of a Rollouts (p, k, n_inputs, cost_t, evaluate) for x'' = u in torch (semi-implicit:
+    x <- x + dt v, then v <- v + dt u), cost sum_t (x_t - target_t)^2 + r u_t^2."""
+
+    def __init__(self, x0, k):
+        self.x0 = torch_tensor(x0)
+        self.p, self.k, self.n_inputs = len(x0), k, 1
+        self.cost_t = torch_tensor(np.zeros(self.p * k))
+
+    def evaluate(self, u, targets, hold):
+        x = self.x0[:, None, 0].expand(self.p, self.k).clone()
+        v = self.x0[:, None, 1].expand(self.p, self.k).clone()
+        cost = 0.0 * x
+        for t in range(u.shape[2]):
+            x = x + DT_DI * v
+            v = v + DT_DI * u[:, :, t, 0]
+            cost = cost + (x - targets[:, None, t, 0]) ** 2 + R_DI * u[:, :, t, 0] ** 2
+        return cost
+
+
+def torch_tensor(a):
+    import torch
+
+    return torch.as_tensor(np.asarray(a, dtype=np.float64))
+
+
+def lq_optimum(x0):
+    """Least squares: x_t = x0 + t dt v0 + dt^2 sum_{j < t-1} (t - 1 - j) u_j, minimise |x|^2 + r |u|^2."""
+    a = np.array([[DT_DI ** 2 * (t - 1 - j) if j < t - 1 else 0.0 for j in range(H_DI)] for t in range(1, H_DI + 1)])
+    free = np.array([x0[0] + t * DT_DI * x0[1] for t in range(1, H_DI + 1)])
+    stacked = np.vstack([a, math.sqrt(R_DI) * np.eye(H_DI)])
+    return np.linalg.lstsq(stacked, -np.concatenate([free, np.zeros(H_DI)]), rcond=None)[0]
+
+
+def test_mppi_reaches_the_lq_optimum_of_a_double_integrator_per_plant():
+    import torch
+
+    from flexwarp.control.mppi import MPPI
+
+    x0 = [[1.0, 0.0], [-0.5, 2.0]]  # two plants, each its own optimum
+    ro = DoubleIntegratorRollouts(x0, 1024)
+    mp = MPPI(ro, horizon=H_DI, hold=1, sigma=0.5, u_limit=100.0, temperature=0.1, seed=1)
+    tg = torch.zeros((2, H_DI, 3), dtype=torch.float64)
+    for _ in range(100):
+        u0 = mp(tg)
+        mp.u_nom = torch.cat([u0[:, None], mp.u_nom[:, :-1]], dim=1)  # undo the shift: the same problem again
+    ref = np.stack([lq_optimum(x) for x in x0])
+    assert np.abs(mp.u_nom[:, :, 0].numpy() - ref).max() < 0.05 * np.abs(ref).max()
+    best = ro.evaluate(torch_tensor(ref)[:, None, :, None].expand(2, ro.k, H_DI, 1), tg, 1)[:, 0]
+    got = ro.evaluate(mp.u_nom[:, None].expand(2, ro.k, H_DI, 1), tg, 1)[:, 0]
+    assert torch.all(got < best * (1 + 1e-3)) and torch.all(got >= best * (1 - 1e-12))
