@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from flexwarp.builder import SceneBuilder
-from flexwarp.errors import InputError
 from flexwarp.sections import Section
 from flexwarp.solver import GeneralizedAlpha, SolverOptions, solve_static
 
@@ -361,3 +360,53 @@ def test_mppi_reaches_the_lq_optimum_of_a_double_integrator_per_plant():
     best = ro.evaluate(torch_tensor(ref)[:, None, :, None].expand(2, ro.k, H_DI, 1), tg, 1)[:, 0]
     got = ro.evaluate(mp.u_nom[:, None].expand(2, ro.k, H_DI, 1), tg, 1)[:, 0]
     assert torch.all(got < best * (1 + 1e-3)) and torch.all(got >= best * (1 - 1e-12))
+
+
+# ---- statics under the inputs the load factor scales (tendons, follower moments, rest strains) ----
+def input_cantilever(kind, n=8):
+    b = SceneBuilder(gravity=(0, 0, 0))
+    k = np.diag([1e4, 1e4 / 2.6, 1e4 / 2.6, 1.0, 1.0, 1.0])  # EI = 1 N m^2, L = 1 m
+    beam = b.add_beam((0, 0, 0), (1.0, 0, 0), n, Section.user(k, np.eye(6)), None)
+    b.add_joint("rigid", None, beam.first, position=(0, 0, 0))
+    if kind == "rest":
+        b.add_rest_strain(beam, components=("kappa_z",), initial=[math.pi])  # curls into a half circle
+    elif kind == "tendon":
+        b.add_tendon(beam, offset=(0.01, 0.0), tension=50.0)  # a pure moment T e = 0.5 N m on the clamped beam
+    else:
+        b.add_follower_moment(beam, components=("m_z",), initial=[6.0])  # mu = 6 N m/m
+    return b, beam
+
+
+@pytest.mark.parametrize("method", ["line_search", "arc_length"])
+@pytest.mark.parametrize("kind,curvature,stretch", [("rest", math.pi, 1.0), ("tendon", 0.5, 1 - 50.0 / 1e4)])
+def test_rest_strain_and_tendon_statics_are_exact_arcs(kind, curvature, stretch, method, device):
+    """Regression (Q3): arc length took dr/dlambda from the dead node loads alone, so a scene loaded only by a
+    tendon, rest strain or follower moment was declared 'unloaded' and returned the undeformed beam as
+    converged. The tendon also compresses the beam by T / EA: the arc is shortened by that strain."""
+    b, beam = input_cantilever(kind)
+    model, state = b.finalize(device=device)
+    res = solve_static(model, state, load_steps=4, method=method)
+    assert res.converged.all()
+    s = np.linspace(0.0, 1.0, 9)
+    arc = np.stack([np.sin(curvature * s), 1 - np.cos(curvature * s)], axis=1) / curvature * stretch
+    np.testing.assert_allclose(state.pose.numpy()[0, :, :2, 3], arc, atol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["line_search", "arc_length"])
+def test_uniform_follower_moment_matches_the_quadrature_at_order_two(method, device):
+    """A uniform distributed moment mu (no force anywhere): M(s) = mu (L - s), theta(s) = mu (s - s^2 / 2) / EI.
+    The lumped element moments make each element an exact arc of the curvature at its midpoint, so the tip angle
+    mu L^2 / 2 EI is exact and the positions converge at order 2 to the quadrature of (cos, sin) theta."""
+    from scipy.integrate import quad
+
+    mu = 6.0
+    ref = np.array([quad(lambda s, f=f: f(mu * (s - s * s / 2)), 0, 1, epsabs=1e-13)[0] for f in (math.cos, math.sin)])
+    errs = []
+    for n in (8, 16):
+        b, beam = input_cantilever("moment", n)
+        model, state = b.finalize(device=device)
+        assert solve_static(model, state, load_steps=3, method=method).converged.all()
+        tip = state.pose.numpy()[0, beam.last]
+        assert math.atan2(tip[1, 0], tip[0, 0]) == pytest.approx(mu / 2, abs=1e-12)
+        errs.append(np.abs(tip[:2, 3] - ref).max())
+    assert errs[1] < 2e-3 and 3.9 < errs[0] / errs[1] < 4.1, errs

@@ -123,8 +123,30 @@ class StaticSystem:
         """dr/d(load factor) at the state's configuration into self.rows (node rows; the others stay zero)."""
         m = self.model
         self.set_active(mask)
+        if m.n_tendon_elem or m.n_moment_elem or m.n_strain_input:
+            return self._input_load_column(mask)
         wp.launch(statics.load_rows, dim=(m.n_node, m.batch), inputs=[m.node_load, self.ws.active, self.state.pose],
                   outputs=[self.rows], device=m.device)
+
+    def _input_load_column(self, mask: np.ndarray):
+        """The load factor also scales tendon tensions, follower moments and rest strains (Sec. 11): the residual
+        is affine in it at a fixed configuration, so dr/dlambda = r(lambda + 1) - r(lambda), both assembled in a
+        workspace of their own (the kept blocks of self.ws serve the solves)."""
+        m, s = self.model, self.state
+        if getattr(self, "_ws_load", None) is None:
+            self._ws_load = Workspace(m)
+        ws = self._ws_load
+        ws.active.assign(wp.array(mask.astype(np.int32), dtype=int, device=m.device))
+        lam = s.load_factor.numpy().copy()
+        out = []
+        for shift in (1.0, 0.0):
+            self.set_load(lam + shift)
+            assemble(m, ws, s, s.pose, ws.identity_tan, s.q, ws.zeros_nq, ws.zeros_nq, s.lam, 1.0, 1.0, 0.0, 0.0)
+            out.append(ws.resid.numpy()[:, : m.nq].copy())
+        self.set_load(lam)
+        rows = self.rows.numpy()
+        rows[mask, : m.nq] = (out[0] - out[1])[mask]
+        self.rows.assign(wp.array(rows, dtype=wp.float64, device=m.device))
 
     # ---- updates ----
     def update_stress(self, mask: np.ndarray, alpha: np.ndarray, sol):
