@@ -410,3 +410,28 @@ def test_uniform_follower_moment_matches_the_quadrature_at_order_two(method, dev
         assert math.atan2(tip[1, 0], tip[0, 0]) == pytest.approx(mu / 2, abs=1e-12)
         errs.append(np.abs(tip[:2, 3] - ref).max())
     assert errs[1] < 2e-3 and 3.9 < errs[0] / errs[1] < 4.1, errs
+
+
+def test_initial_rates_of_a_revolute_screw_chain_give_the_rigid_twists(device):
+    """Revolute (rate w1 about world z, at q_init = 0.4) then screw (rate w2, pitch p, along the turned link):
+    body 1 turns at w1 z, v = w1 z x p1; body 2 at w1 z + w2 a, v = w1 z x p2 + p w2 a (world), both given in
+    the body frames."""
+    from flexwarp import se3np
+
+    w1, w2, q1, pitch = 1.3, -0.7, 0.4, 0.05
+    rot = se3np.so3_exp(np.array([0, 0, q1]))
+    p1, pj, p2 = (rot @ np.array([x, 0.0, 0.0]) for x in (0.5, 1.0, 1.5))
+    b = SceneBuilder(gravity=(0, 0, 0))
+    b1 = b.add_body(1.0, [0.01, 0.02, 0.03], position=p1, rotation=rot)
+    b2 = b.add_body(1.0, [0.01, 0.02, 0.03], position=p2, rotation=rot)
+    b.add_joint("revolute", None, b1, position=(0, 0, 0), axis=(0, 0, 1), q_init=[q1], initial_rate=w1)
+    a = rot @ np.array([1.0, 0, 0])
+    b.add_joint("screw", b1, b2, position=pj, axis=a, pitch=pitch, initial_rate=w2)
+    _, state = b.finalize(device=device)
+    v = state.v.numpy()[0]
+    z = np.array([0, 0, 1.0])
+    om1, om2 = w1 * z, w1 * z + w2 * a
+    vel1, vel2 = np.cross(om1, p1), np.cross(w1 * z, p2) + pitch * w2 * a
+    np.testing.assert_allclose(v[:6], np.concatenate([rot.T @ vel1, rot.T @ om1]), atol=1e-14)
+    np.testing.assert_allclose(v[6:12], np.concatenate([rot.T @ vel2, rot.T @ om2]), atol=1e-14)
+    np.testing.assert_array_equal(v[12:], [w1, w2])
