@@ -435,3 +435,33 @@ def test_initial_rates_of_a_revolute_screw_chain_give_the_rigid_twists(device):
     np.testing.assert_allclose(v[:6], np.concatenate([rot.T @ vel1, rot.T @ om1]), atol=1e-14)
     np.testing.assert_allclose(v[6:12], np.concatenate([rot.T @ vel2, rot.T @ om2]), atol=1e-14)
     np.testing.assert_array_equal(v[12:], [w1, w2])
+
+
+# ---- the retry (Sec. 5.6) engaged: the answer still converges at order 2 as h -> 0 ----
+def spinning_beam_tip(h, device, t_end=0.4):
+    """A stiff steel-like beam on a hinge, spun up by an initial joint rate of 8 rad/s under gravity: at h = 0.05
+    the first step's ordinary solve fails (50 iterations) and is retried; at h <= 0.025 it is not."""
+    from flexwarp.sections import Material
+
+    b = SceneBuilder(gravity=(0, 0, -9.81))
+    beam = b.add_beam((0, 0, 0), (1.0, 0, 0), 4, Section.circle(0.02), Material(E=2e9, nu=0.3, rho=1000.0))
+    b.add_joint("revolute", None, beam.first, position=(0, 0, 0), axis=(0, 1, 0), initial_rate=8.0)
+    model, state = b.finalize(device=device)
+    sim = GeneralizedAlpha(model, SolverOptions(dt=h, max_iter=50))
+    sim.initialize(state)
+    iters = []
+    for _ in range(int(round(t_end / h))):
+        sim.step(state)
+        iters.append(int(state.newton_iters.numpy()[0]))
+    assert state.status.numpy()[0] == 0
+    return state.positions[0, -1].copy(), iters
+
+
+def test_a_retried_step_keeps_the_order_two_convergence(device):
+    ref, _ = spinning_beam_tip(0.0025, device)
+    tip_c, it_c = spinning_beam_tip(0.05, device)
+    tip_f, it_f = spinning_beam_tip(0.025, device)
+    assert it_c[0] > 50 and max(it_c[1:]) <= 50  # the first step was retried, the rest were not
+    assert max(it_f) <= 50
+    e_c, e_f = np.abs(tip_c - ref).max(), np.abs(tip_f - ref).max()
+    assert e_c < 0.03 and 3.0 < e_c / e_f < 5.5, (e_c, e_f)  # measured 0.0224, 0.0054: order 2.04
