@@ -465,3 +465,30 @@ def test_a_retried_step_keeps_the_order_two_convergence(device):
     assert max(it_f) <= 50
     e_c, e_f = np.abs(tip_c - ref).max(), np.abs(tip_f - ref).max()
     assert e_c < 0.03 and 3.0 < e_c / e_f < 5.5, (e_c, e_f)  # measured 0.0224, 0.0054: order 2.04
+
+
+# ---- statics with contact: a cantilever's tip pressed on the ground ----
+@pytest.mark.parametrize("method", ["line_search", "arc_length"])
+def test_cantilever_pressed_on_the_ground_matches_the_spring_in_parallel(method, device):
+    """Tip sphere (radius r) a gap g above the ground, tip load P down: with the discrete beam's own tip
+    compliance c (the same beam without contact, linear at these loads) and the penalty's linear branch
+    N = k (delta - delta_0 / 2), P = w / c + k (w - g - delta_0 / 2) gives the tip deflection w."""
+    p, gap, r, kc, d0 = 3e-3, 5e-4, 0.01, 100.0, 1e-5
+
+    def deflection(contact):
+        b = SceneBuilder(gravity=(0, 0, 0))
+        k = np.diag([1e4, 1e4 / 2.6, 1e4 / 2.6, 1.0, 1.0, 1.0])
+        beam = b.add_beam((0, 0, 0), (1.0, 0, 0), 8, Section.user(k, np.eye(6)), None)
+        b.add_joint("rigid", None, beam.first, position=(0, 0, 0))
+        b.add_load(beam.last, force=(0, 0, -p))
+        if contact:
+            b.add_contact(beam.last, b.add_ground(point=(0, 0, -gap - r)), kc, radius=r, smoothing=d0)
+        model, state = b.finalize(device=device)
+        assert solve_static(model, state, load_steps=2, method=method).converged.all()
+        return -state.pose.numpy()[0, beam.last, 2, 3]
+
+    compliance = deflection(False) / p
+    assert compliance == pytest.approx(1 / 3 + 2.6e-4, rel=5e-3)  # Timoshenko tip compliance, 8 elements
+    w = deflection(True)
+    assert w - gap > d0  # on the penalty's linear branch
+    assert w == pytest.approx((p + kc * (gap + d0 / 2)) / (1 / compliance + kc), rel=1e-6)  # measured 2.2e-8
