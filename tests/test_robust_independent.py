@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from flexwarp.builder import SceneBuilder
+from flexwarp.errors import InputError
 from flexwarp.sections import Section
 from flexwarp.solver import GeneralizedAlpha, SolverOptions, solve_static
 
@@ -492,3 +493,20 @@ def test_cantilever_pressed_on_the_ground_matches_the_spring_in_parallel(method,
     w = deflection(True)
     assert w - gap > d0  # on the penalty's linear branch
     assert w == pytest.approx((p + kc * (gap + d0 / 2)) / (1 / compliance + kc), rel=1e-6)  # measured 2.2e-8
+
+
+def test_globalised_statics_refuse_bad_settings_in_one_line(device):
+    """Regression (Q3): max_iter 2.5 escaped as a TypeError from arc length; max_iter 0, tol <= 0 or NaN, psi NaN,
+    max_steps 0 ran and reported a failure; load_steps True and mixed 'no' were taken."""
+    b, _ = moment_cantilever(8)  # (2 elements would turn pi each at the full circle: the log map's singularity)
+    model, state = b.finalize(device=device)
+    bad = [({"load_steps": True}, "load_steps"), ({"max_iter": 2.5}, "max_iter"), ({"max_iter": 0}, "max_iter"),
+           ({"tol": 0.0}, "tol"), ({"tol": float("nan")}, "tol"), ({"mixed": "no"}, "mixed")]
+    for method in ("line_search", "arc_length"):
+        for kwargs, key in bad + ([({"continuation": 1}, "continuation")] if method == "line_search" else
+                                  [({"psi": float("nan")}, "psi"), ({"max_steps": 0}, "max_steps"),
+                                   ({"target_iterations": 0}, "target_iterations")]):
+            with pytest.raises(InputError, match=f"solve_static: {key} must be") as e:
+                solve_static(model, state, method=method, **kwargs)
+            assert "\n" not in str(e.value)
+    assert solve_static(model, state, method="arc_length", max_steps=None, psi=0).converged.all()

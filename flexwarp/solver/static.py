@@ -116,6 +116,7 @@ def _solve_globalised(model, state, load_steps, max_iter, tol, hold, method, opt
         raise InputError(f"solve_static: method must be one of {list(METHODS)}, got {method!r}")
     if not (isinstance(load_steps, (int, np.integer)) and load_steps >= 1):
         raise InputError(f"solve_static: load_steps must be an integer >= 1, got {load_steps!r}")
+    _check_numbers(load_steps=load_steps, max_iter=max_iter, tol=tol, **options)
     mixed = options.pop("mixed", True)
     continuation = options.pop("continuation", True) if method == "line_search" else False
     allowed = {"line_search": set(), "arc_length": {"max_steps", "psi", "target_iterations"}}[method]
@@ -134,3 +135,24 @@ def _solve_globalised(model, state, load_steps, max_iter, tol, hold, method, opt
         result = solve_arc_length(system, load_steps, max_iter, tol, **options)
     state.status.assign(wp.array(result.status.astype(np.int32), dtype=int, device=model.device))
     return result
+
+
+def _check_numbers(**given):
+    """One-line refusals of the globalised solvers' settings (Q3): counts are integers >= 1 (no bool or float),
+    tol a finite number > 0, psi a finite number >= 0, mixed and continuation bools."""
+    for key, v in given.items():
+        if key == "max_steps" and v is None:
+            continue
+        if key in ("load_steps", "max_iter", "max_steps", "target_iterations"):
+            ok = isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) and v >= 1
+            want = "an integer >= 1"
+        elif key in ("tol", "psi"):
+            ok = (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+                  and np.isfinite(v) and (v > 0 if key == "tol" else v >= 0))
+            want = "a finite number > 0" if key == "tol" else "a finite number >= 0"
+        elif key in ("mixed", "continuation"):
+            ok, want = isinstance(v, (bool, np.bool_)), "True or False"
+        else:
+            continue
+        if not ok:
+            raise InputError(f"solve_static: {key} must be {want}, got {v!r}")
