@@ -510,3 +510,65 @@ def test_globalised_statics_refuse_bad_settings_in_one_line(device):
                 solve_static(model, state, method=method, **kwargs)
             assert "\n" not in str(e.value)
     assert solve_static(model, state, method="arc_length", max_steps=None, psi=0).converged.all()
+
+
+def test_rho_inf_one_warns_once_with_joints_only(device):
+    import warnings
+
+    from flexwarp.solver.options import UndampedConstraintWarning
+
+    for joint, rho, expected in ((True, 1.0, 1), (True, 0.9, 0), (False, 1.0, 0)):
+        b = SceneBuilder(gravity=(0, 0, -9.81))
+        node = b.add_body(1.0, [1e-3, 1e-3, 1e-3], position=(1.0, 0, 0))
+        if joint:
+            b.add_joint("revolute", None, node, position=(0, 0, 0), axis=(0, 1, 0))
+        model, state = b.finalize(device=device)
+        with warnings.catch_warnings(record=True) as got:
+            warnings.simplefilter("always")
+            sim = GeneralizedAlpha(model, SolverOptions(dt=0.01, rho_inf=rho))
+            sim.initialize(state)
+            sim.step(state)
+        hits = [w for w in got if issubclass(w.category, UndampedConstraintWarning)]
+        assert len(hits) == expected, (joint, rho)
+        assert all("\n" not in str(w.message) and "stability" in str(w.message) for w in hits)
+
+
+# ---- hand-made nasty scene files: one line naming file and field ----
+NASTY_BASE = RATE_SCENE + """
+[solver]
+dt = 0.01
+t_end = 1.0
+"""
+NASTY = [
+    ("qdot_init = 1.5", "qdot_init = " + "[" * 200 + "]" * 200, "qdot_init", "nesting"),
+    ("qdot_init = 1.5", "qdot_init = " + "7" * 400, "qdot_init", "digits"),
+    ("qdot_init = 1.5", "qdot_init = 1e400", "qdot_init", "finite"),
+    ("qdot_init = 1.5", 'qdot_init = "fast"', "qdot_init", "a number"),
+    ("qdot_init = 1.5", "qdot_init = [1.0, 2.0]", "qdot_init", "list of 1"),
+    ("stiffness = [4.0, 30.0]", "stiffness = [4.0, nan]", "stiffness", "finite"),
+    ("stiffness = [4.0, 30.0]", "stiffness = [4.0, -30.0]", "stiffness", ">= 0"),
+    ("rest = [0.1, 0.0]", "rest = [0.1, 1e-320]", "rest", "magnitude"),
+    ("dt = 0.01", "dt = 5e-324", "dt", "magnitude"),
+    ("t_end = 1.0", "t_end = 1e7", "dt", "steps"),
+    ("elements = 2", "elements = -2", "elements", ""),
+    ("elements = 2", "elements = 99999999", "beam[0]", "nodes"),
+    ("qdot_init = 1.5", '"q\u00e9t" = 1.5', "q\u00e9t", "unknown key"),
+    pytest.param("qdot_init = 1.5", '"qdot\\u0000\\n_init" = 1.5', "qdot", "unknown key", marks=pytest.mark.xfail(
+        strict=True, reason="Q3, not fixed (errors.py/readers.py are not Q3's): a NUL in a key reaches the message raw "
+        "through the field path; flexwarp.errors.one_line should escape control and bidi characters")),
+]
+
+
+@pytest.mark.parametrize("old,new,field,words", NASTY)
+def test_nasty_scene_files_give_one_line_naming_file_and_field(old, new, field, words, tmp_path):
+    from flexwarp.io.scene_loader import load_scene
+
+    assert old in NASTY_BASE
+    path = tmp_path / "nasty.toml"
+    path.write_text(NASTY_BASE.replace(old, new, 1), encoding="utf-8")
+    with pytest.raises(InputError) as e:
+        b, _, _ = load_scene(str(path))
+        b.finalize()
+    msg = str(e.value)
+    assert "\n" not in msg and "\x00" not in msg and msg.startswith(str(path)), msg
+    assert field in msg and words in msg, msg
