@@ -572,3 +572,19 @@ def test_nasty_scene_files_give_one_line_naming_file_and_field(old, new, field, 
     msg = str(e.value)
     assert "\n" not in msg and "\x00" not in msg and msg.startswith(str(path)), msg
     assert field in msg and words in msg, msg
+
+
+def test_spherical_initial_rate_at_a_turned_q_init_matches_finite_differences(device):
+    """Rotation-vector coordinates at q0 != 0: the body's angular velocity is d exp(q) / dt exp(q0)^T (world, here
+    also the body frame), by central differences of so3_exp along qdot; its centre at p moves at w x p."""
+    from flexwarp import se3np
+
+    q0, qd, p = np.array([0.5, -0.3, 0.8]), np.array([1.0, 2.0, -0.5]), np.array([0.2, 0.1, 0.0])
+    b = SceneBuilder(gravity=(0, 0, 0))
+    body = b.add_body(1.0, [0.01, 0.02, 0.03], position=p)
+    b.add_joint("spherical", None, body, position=(0, 0, 0), q_init=q0, initial_rate=qd)
+    _, state = b.finalize(device=device)
+    eps = 1e-6
+    spin = (se3np.so3_exp(q0 + eps * qd) - se3np.so3_exp(q0 - eps * qd)) / (2 * eps) @ se3np.so3_exp(q0).T
+    w = np.array([spin[2, 1], spin[0, 2], spin[1, 0]])
+    np.testing.assert_allclose(state.v.numpy()[0, :6], np.concatenate([np.cross(w, p), w]), atol=1e-9)
