@@ -588,3 +588,15 @@ def test_spherical_initial_rate_at_a_turned_q_init_matches_finite_differences(de
     spin = (se3np.so3_exp(q0 + eps * qd) - se3np.so3_exp(q0 - eps * qd)) / (2 * eps) @ se3np.so3_exp(q0).T
     w = np.array([spin[2, 1], spin[0, 2], spin[1, 0]])
     np.testing.assert_allclose(state.v.numpy()[0, :6], np.concatenate([np.cross(w, p), w]), atol=1e-9)
+
+
+def test_a_two_mode_shaper_leaves_no_residual_on_either_mode():
+    from flexwarp.control.shapers import zv, zvd
+
+    two = zv(0.9, 0.05).then(zvd(2.7, 0.02))
+    assert two.amplitudes.sum() == pytest.approx(1.0, abs=1e-15) and np.all(np.diff(two.times) >= 0)
+    assert two.duration == pytest.approx(zv(0.9, 0.05).duration + zvd(2.7, 0.02).duration, abs=1e-15)
+    step = two.__class__(np.array([0.0]), np.array([1.0]))
+    for f, zeta in ((0.9, 0.05), (2.7, 0.02)):
+        w = 2 * math.pi * f
+        assert shaped_step_residual(two, w, zeta) < 1e-8 * shaped_step_residual(step, w, zeta)
