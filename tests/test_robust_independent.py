@@ -600,3 +600,32 @@ def test_a_two_mode_shaper_leaves_no_residual_on_either_mode():
     for f, zeta in ((0.9, 0.05), (2.7, 0.02)):
         w = 2 * math.pi * f
         assert shaped_step_residual(two, w, zeta) < 1e-8 * shaped_step_residual(step, w, zeta)
+
+
+class PoisonedRollouts(DoubleIntegratorRollouts):
+    """Two of the rollouts fail with a NaN and an infinite cost."""
+
+    def evaluate(self, u, targets, hold):
+        cost = super().evaluate(u, targets, hold)
+        cost[:, 5], cost[:, 7] = float("nan"), float("inf")
+        return cost
+
+
+def test_mppi_ignores_failed_rollouts_instead_of_poisoning_the_nominal():
+    """Regression (Q3): one NaN (or infinite) rollout cost made the softmax weights NaN, so the plant's nominal
+    sequence, and every later control of that plant, became NaN."""
+    import torch
+
+    from flexwarp.control.mppi import MPPI, mppi_update
+
+    x0 = [[1.0, 0.0], [-0.5, 2.0]]
+    mp = MPPI(PoisonedRollouts(x0, 1024), horizon=H_DI, hold=1, sigma=0.5, u_limit=100.0, temperature=0.1, seed=1)
+    tg = torch.zeros((2, H_DI, 3), dtype=torch.float64)
+    for _ in range(100):
+        u0 = mp(tg)
+        mp.u_nom = torch.cat([u0[:, None], mp.u_nom[:, :-1]], dim=1)
+    ref = np.stack([lq_optimum(x) for x in x0])
+    assert np.abs(mp.u_nom[:, :, 0].numpy() - ref).max() < 0.05 * np.abs(ref).max()
+    u = torch.zeros((1, 2, 1), dtype=torch.float64)  # all rollouts of a plant failed: its nominal is kept
+    eps = torch.ones((1, 3, 2, 1), dtype=torch.float64)
+    assert torch.equal(mppi_update(u, eps, torch.full((1, 3), float("nan"), dtype=torch.float64), 1.0), u)

@@ -23,6 +23,13 @@ def mppi_update(u_nom: torch.Tensor, eps: torch.Tensor, cost: torch.Tensor, lam)
     lam = torch.as_tensor(lam, dtype=cost.dtype, device=cost.device).reshape(-1, 1)
     if torch.any(lam <= 0):
         raise InputError("MPPI temperature must be > 0")
+    bad = ~torch.isfinite(cost)
+    if bad.any():  # a NaN or infinite cost gets no weight; a plant whose costs all are keeps its nominal
+        cost = torch.where(bad, torch.inf, cost)
+        none = bad.all(dim=1, keepdim=True)
+        cost = torch.where(none, torch.zeros_like(cost), cost)
+        w = torch.softmax(-(cost - cost.min(dim=1, keepdim=True).values) / lam, dim=1)
+        return u_nom + torch.einsum("pk,pkhm->phm", torch.where(none, torch.zeros_like(w), w), eps)
     w = torch.softmax(-(cost - cost.min(dim=1, keepdim=True).values) / lam, dim=1)
     return u_nom + torch.einsum("pk,pkhm->phm", w, eps)
 
@@ -66,7 +73,14 @@ class MPPI:
         u = torch.clamp(self.u_nom[:, None] + eps, self.u_min, self.u_limit)
         cost = self.ro.evaluate(u, targets, self.hold)
         eps = u - self.u_nom[:, None]  # the noise actually applied after clipping
-        span = cost.mean(dim=1) - cost.min(dim=1).values
+        finite = torch.isfinite(cost)  # the temperature's scale from the finite costs (a failed one is skipped)
+        if finite.all():
+            span = cost.mean(dim=1) - cost.min(dim=1).values
+        else:
+            c0 = torch.where(finite, cost, torch.zeros_like(cost))
+            n = finite.sum(dim=1).clamp(min=1)
+            span = c0.sum(dim=1) / n - torch.where(finite, cost, torch.full_like(cost, torch.inf)).min(dim=1).values
+            span = torch.where(torch.isfinite(span), span, torch.ones_like(span))
         lam = self.temperature * torch.clamp(span, min=1e-12)
         self.u_nom = torch.clamp(mppi_update(self.u_nom, eps, cost, lam), self.u_min, self.u_limit)
         self.rollouts_done += p * k
