@@ -629,3 +629,14 @@ def test_mppi_ignores_failed_rollouts_instead_of_poisoning_the_nominal():
     u = torch.zeros((1, 2, 1), dtype=torch.float64)  # all rollouts of a plant failed: its nominal is kept
     eps = torch.ones((1, 3, 2, 1), dtype=torch.float64)
     assert torch.equal(mppi_update(u, eps, torch.full((1, 3), float("nan"), dtype=torch.float64), 1.0), u)
+
+
+def test_finalize_refuses_a_bool_batch_in_one_line(device):
+    """Regression (Q3): batch=True passed the integer check (bool is an int) and escaped from Warp as TypeError."""
+    from flexwarp.builder import finalize_batch
+
+    b = SceneBuilder()
+    b.add_joint("revolute", None, b.add_body(1.0, [0.1, 0.1, 0.1]), stiffness=1.0)
+    for call in (lambda: b.finalize(batch=True, device=device), lambda: finalize_batch([b], device, batch=True)):
+        with pytest.raises(InputError, match="batch must be an integer >= 1, got True"):
+            call()

@@ -155,6 +155,8 @@ def check_counts(c: Counts, what: str):
 
 def check_model(c: Counts, batch: int, device, what: str, dense: bool = False, extra: dict | None = None):
     """check_counts, then the memory of `batch` instances (and `extra` parts, e.g. a recording)."""
+    if isinstance(batch, bool) or type(batch).__name__ == "bool_":  # an int to isinstance, not a batch (Q3)
+        raise InputError(f"batch must be an integer >= 1, got {batch!r}")
     check_counts(c, what)
     parts = model_bytes(c, batch, dense)
     parts.update(extra or {})
