@@ -640,3 +640,30 @@ def test_finalize_refuses_a_bool_batch_in_one_line(device):
     for call in (lambda: b.finalize(batch=True, device=device), lambda: finalize_batch([b], device, batch=True)):
         with pytest.raises(InputError, match="batch must be an integer >= 1, got True"):
             call()
+
+
+@pytest.mark.parametrize("rates", [(0.01, -0.012, 0.0), (0.0, 0.0, 0.02)])
+def test_planar_joint_springs_small_amplitude_frequencies(rates, device):
+    """A body of mass m and inertia Jz on a planar joint (plane normal z, its centre at the joint origin) with
+    springs (kx, ky, kt) and small initial rates: each coordinate q_i = v_i / w_i sin(w_i t), w = sqrt(k / m) for
+    x and y and sqrt(kt / Jz) for the turn. The slides and the turn are excited apart: through exp of the planar
+    twist the position is V(theta) (x, y), whose coupling m x y'' is not small against Jz theta'' here."""
+    m, jz, ks = 2.0, 0.05, (8.0, 18.0, 0.2)
+    b = SceneBuilder(gravity=(0, 0, -9.81))  # gravity along the plane's normal: carried by the constraint
+    body = b.add_body(m, [0.03, 0.04, jz], position=(0, 0, 0))
+    b.add_joint("planar", None, body, position=(0, 0, 0), axis=(0, 0, 1), stiffness=list(ks), initial_rate=list(rates))
+    model, state = b.finalize(device=device)
+    h, t_end = 0.005, 3.0
+    sim = GeneralizedAlpha(model, SolverOptions(dt=h, rho_inf=0.9, atol=1e-14, rtol=1e-13))
+    sim.initialize(state)
+    qs = [state.q.numpy()[0].copy()]
+    for _ in range(int(round(t_end / h))):
+        sim.step(state)
+        qs.append(state.q.numpy()[0].copy())
+    qs, ts = np.array(qs), np.arange(len(qs)) * h
+    for i, w in enumerate((math.sqrt(ks[0] / m), math.sqrt(ks[1] / m), math.sqrt(ks[2] / jz))):
+        err = np.abs(qs[:, i] - rates[i] / w * np.sin(w * ts)).max()
+        if rates[i]:
+            assert err < abs(rates[i]) / w * (0.02 + (w * h) ** 2 * w * t_end / 12 * 1.5), (i, err)
+    if rates[0] == 0:  # the turn alone leaves the centre at the origin: the slides stay at rest exactly
+        assert np.abs(qs[:, :2]).max() < 1e-12
