@@ -157,9 +157,12 @@ class Beam:
 
 def _vec(field_name, value, n=3):
     try:
-        a = np.asarray(value, dtype=np.float64).reshape(-1)
+        raw = np.asarray(value)
+        a = raw.astype(np.float64).reshape(-1)
     except (TypeError, ValueError):
         raise InputError(f"{field_name} must be {n} numbers, got {value!r}") from None
+    if raw.dtype.kind not in "iuf" or raw.ndim > 1:  # no bools, strings or nested lists taken as numbers
+        raise InputError(f"{field_name} must be {n} numbers, got {value!r}")
     if a.shape != (n,) or not np.all(np.isfinite(a)):
         raise InputError(f"{field_name} must be {n} finite numbers, got {value!r}")
     return a
@@ -383,7 +386,9 @@ class SceneBuilder:
         elif q_init is not None:
             q0[:k] = _vec("joint.q_init", q_init, k)
         damp = np.zeros(3)
-        damp[:k] = damping
+        scalar = (isinstance(damping, (int, float, np.integer, np.floating))
+                  and not isinstance(damping, (bool, np.bool_)))
+        damp[:k] = damping if scalar else _vec("joint.damping", damping, k)
         if np.any(damp < 0) or not np.all(np.isfinite(damp)):
             raise InputError(f"joint.damping must be >= 0, got {damping!r}")
         hp = np.eye(4) if parent is None else self.node_pose[parent]

@@ -214,3 +214,13 @@ def test_run_scene_refuses_a_subnormal_dt_from_the_python_api():
 
     with pytest.raises(InputError, match="steps"):
         run_scene(str(Path(__file__).parent.parent / "examples" / "scenes" / "four_bar.toml"), dt=5e-324)
+
+
+@pytest.mark.parametrize("kw", [dict(damping="1"), dict(damping=True), dict(stiffness=True), dict(initial_rate=True),
+                                dict(initial_rate="1.0"), dict(initial_rate=[[1.0]]), dict(axis=("0", 0, 1))])
+def test_builder_refuses_bools_strings_and_nested_lists_as_numbers(kw):
+    """The Python API no longer coerces True, "1" or [[1.0]] into numbers (scene files already refused them)."""
+    b = SceneBuilder()
+    body = b.add_body(1.0, [1.0, 1.0, 1.0])
+    with pytest.raises(InputError, match="numbers"):
+        b.add_joint("revolute", None, body, **kw)

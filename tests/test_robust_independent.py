@@ -553,9 +553,8 @@ NASTY = [
     ("elements = 2", "elements = -2", "elements", ""),
     ("elements = 2", "elements = 99999999", "beam[0]", "nodes"),
     ("qdot_init = 1.5", '"q\u00e9t" = 1.5', "q\u00e9t", "unknown key"),
-    pytest.param("qdot_init = 1.5", '"qdot\\u0000\\n_init" = 1.5', "qdot", "unknown key", marks=pytest.mark.xfail(
-        strict=True, reason="Q3, not fixed (errors.py/readers.py are not Q3's): a NUL in a key reaches the message raw "
-        "through the field path; flexwarp.errors.one_line should escape control and bidi characters")),
+    ("qdot_init = 1.5", '"qdot\\u0000\\n_init" = 1.5', "qdot", "unknown key"),  # NUL and break shown escaped
+    ("qdot_init = 1.5", '"qdot\\u202e_init" = 1.5', "qdot", "unknown key"),  # a bidi override shown escaped
 ]
 
 
@@ -570,7 +569,7 @@ def test_nasty_scene_files_give_one_line_naming_file_and_field(old, new, field, 
         b, _, _ = load_scene(str(path))
         b.finalize()
     msg = str(e.value)
-    assert "\n" not in msg and "\x00" not in msg and msg.startswith(str(path)), msg
+    assert "\n" not in msg and "\x00" not in msg and "\u202e" not in msg and msg.startswith(str(path)), msg
     assert field in msg and words in msg, msg
 
 
