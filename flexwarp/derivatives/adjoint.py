@@ -14,14 +14,15 @@ import numpy as np
 
 from flexwarp.derivatives.blas import single_thread_blas
 from flexwarp.derivatives.outputs import output_jacobian, state_size
-from flexwarp.derivatives.rollout import Rollout, Tape
+from flexwarp.derivatives.rollout import Rollout, Tape, identity_where
 from flexwarp.errors import InputError
 
 
-def _initial_vjp(rollout: Rollout, init_rec, mu) -> np.ndarray:
+def _initial_vjp(rollout: Rollout, init_rec, mu, failed) -> np.ndarray:
     m = rollout.model
     xp = rollout.jac.xp
     a0, r0 = rollout.jac.initial(init_rec)
+    a0 = identity_where(xp, a0, failed)
     nq = m.nq
     rhs = np.zeros((m.batch, m.n, 1))
     rhs[:, :nq, 0] = mu[:, 2 * nq : 3 * nq] + mu[:, 3 * nq :]
@@ -41,7 +42,10 @@ def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None, s0=None):
         raise InputError(f"gy must have shape {(m.batch, n_steps, rollout.n_outputs)}, got {gy.shape}")
     nq, xp = m.nq, rollout.jac.xp
     rollout.jac.invalidate()
+    failed = tape.failed if tape.failed is not None else np.zeros(m.batch, bool)
+    gy = np.where(failed[:, None, None], 0.0, gy)  # a failed instance's NaN outputs stay out of every product
     mu = np.zeros((m.batch, state_size(m), 1)) if mu_final is None else np.asarray(mu_final, float)[:, :, None]
+    mu = np.where(failed[:, None, None], 0.0, mu)
     mu = xp.asarray(mu)
     gu = np.zeros_like(tape.inputs)
     gth = np.zeros((m.batch, rollout.n_params))
@@ -60,15 +64,17 @@ def vjp(rollout: Rollout, tape: Tape, gy, mu_final=None, s0=None):
             mu = lin.apply_p_t(mu - lin.apply_e_t(nu))
     mu = xp.to_numpy(mu)[:, :, 0]
     if tape.init_record is not None and rollout.n_params:
-        gth += _initial_vjp(rollout, tape.init_record, mu)
+        gth += _initial_vjp(rollout, tape.init_record, mu, failed)
     if s0 is not None:
-        gth += np.einsum("bxp,bx->bp", np.asarray(s0, float), mu)
+        gth += np.einsum("bxp,bx->bp", np.where(failed[:, None, None], 0.0, np.asarray(s0, float)), mu)
+    gu[failed], gth[failed], mu[failed] = np.nan, np.nan, np.nan
     return gu, gth, mu
 
 
 def gradient(rollout: Rollout, state, cost, u=None, theta=None, steps: int | None = None, s0=None):
     """J and its gradients for a cost of the outputs: cost(y) -> (J (B,), dJ/dy (B, N, m)) (costs.py); s0 as in
-    vjp. Returns (J (B,), dJ/du (B, N, nu), dJ/dtheta (B, P), y)."""
+    vjp. Returns (J (B,), dJ/du (B, N, nu), dJ/dtheta (B, P), y); with on_failure="nan" the failed instances'
+    rows are NaN and rollout.failed flags them."""
     y, tape = rollout.run(state, u, theta, steps)
     j, gy = cost(y)
     gu, gth, _ = vjp(rollout, tape, gy, s0=s0)

@@ -50,6 +50,8 @@ class DeviceBlockOps:
     """Device block arrays of J_w and E_cfg (built by kernels.block_jacobians.jw_blocks inside the step's graph)
     and the saved C, M blocks; products and multi-RHS structured solves by kernels."""
 
+    skip = None  # (B,) bool: instances whose singular factor is not an error (set by StepJacobians.at)
+
     def __init__(self, model, ws, elem_node, plan, groups, slots, kcm):
         dev, b, nn = model.device, model.batch, model.n_node
         self.model, self.dev, self.nn, self.nz, self.njc = model, dev, nn, model.n - 6 * nn, model.n_jcoord
@@ -142,7 +144,10 @@ class DeviceBlockOps:
                 kernel=bs.structured_factor, dim=self.model.batch,
                 inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], self.nn, self.nz, int(t),
                         *self.jset], outputs=f))
-            if np.any(f[8].numpy() != Status.OK):
+            bad = f[8].numpy() != Status.OK
+            if self.skip is not None:  # failed instances (Rollout on_failure="nan"): per thread, the others unaffected
+                bad &= ~self.skip
+            if np.any(bad):
                 raise np.linalg.LinAlgError("singular step iteration matrix in the structured solve")
             self._factored.add(t)
         return f

@@ -33,6 +33,14 @@ class Tape:
     every: int
     checkpoints: dict = field(default_factory=dict)
     records: list | None = None
+    failed: np.ndarray | None = None  # (B,) bool: instances that failed or were frozen (on_failure="nan")
+
+
+def identity_where(xp, a, mask):
+    """a (B, n, n) with the matrices of the instances in mask (B,) bool replaced by the identity (in place)."""
+    if mask is not None and np.any(mask):
+        a[xp.index(np.nonzero(mask)[0])] = xp.eye(a.shape[-1], int(np.sum(mask)))
+    return a
 
 
 class Rollout:
@@ -47,12 +55,21 @@ class Rollout:
     GeneralizedAlpha.initialize at theta and differentiates it). checkpoint=k keeps a full state every k steps and
     recomputes the k steps of a segment in the backward pass (memory O(N/k + k) states instead of O(N)).
     backend "torch" keeps the per-step dense matrices on the model's device and solves them there (backend.py).
+    on_failure "raise" (default) refuses a rollout in which any instance fails or is frozen; "nan" carries on: the
+    failed instances are flagged (rollout.failed, tape.failed, (B,) bool), their outputs from the failing step on
+    and their derivatives come back NaN, and their steps are linearised at the initial state (a regular matrix) so
+    that no other instance's solve sees them (docs/derivatives_adjoint.md §8).
     The model is shallow-copied with per-instance parameter arrays (ParamSet); the caller's model is untouched.
     """
 
     def __init__(self, model: Model, options: SolverOptions, outputs=(), params=(), forces="all", targets="all",
                  initialize: bool = False, checkpoint: int | None = None, tendons="all", strains="all",
-                 backend: str = "numpy"):
+                 backend: str = "numpy", on_failure: str = "raise"):
+        if on_failure not in ("raise", "nan"):
+            raise InputError(f"on_failure must be 'raise' or 'nan', got {on_failure!r}")
+        self.on_failure = on_failure
+        self.failed = np.zeros(model.batch, bool)
+        self._safe = None
         if checkpoint is not None and not (isinstance(checkpoint, int) and checkpoint >= 1):
             raise InputError(f"checkpoint must be None or an integer >= 1, got {checkpoint!r}")
         self.pset = ParamSet(model, params)
@@ -88,7 +105,11 @@ class Rollout:
         # a frozen instance does not move (its status may read OK, e.g. a state whose status was reset): its
         # derivatives would come out as silent zeros, so it is refused like a failed one
         st, frozen = self.work.status.numpy(), self.work.frozen.numpy()
-        bad = np.nonzero((st != Status.OK) | (frozen != 0))[0]
+        bad_mask = (st != Status.OK) | (frozen != 0)
+        bad = np.nonzero(bad_mask)[0]
+        if self.on_failure == "nan":
+            self.failed |= bad_mask
+            return
         if bad.size:
             why = status_text(st[bad[0]]) if st[bad[0]] != Status.OK else "frozen"
             raise RuntimeError(f"rollout step {n}: instance(s) {bad.tolist()} failed (instance {bad[0]}: {why}); "
@@ -104,7 +125,17 @@ class Rollout:
         rec["load_factor"] = base["load_factor"]
         for k in ("tendon_tension", "strain_input"):
             rec[k] = getattr(w, k).numpy().copy()
+        if self.failed.any():
+            self._sanitize(rec)
         return rec
+
+    def _sanitize(self, rec):
+        """A failed instance's record becomes the initial state with a zero increment (its derivatives are NaN
+        in the end; this only keeps its step matrix regular and finite)."""
+        f = self.failed
+        for k in STATE_KEYS:
+            rec[k][f] = self._safe[k][f]
+        rec["xi"][f] = 0.0
 
     def _start(self, state: State, theta):
         b, p = self.model.batch, self.n_params
@@ -112,6 +143,8 @@ class Rollout:
         self.pset.set(theta)
         self.jac.invalidate()
         self.work.assign(state)
+        self.failed = self.jac.skip = np.zeros(b, bool)
+        self._safe = {k: getattr(self.work, k).numpy().copy() for k in STATE_KEYS}
         init_rec = None
         if self.initialize:
             init_rec = self._init_record()
@@ -119,7 +152,10 @@ class Rollout:
             self._check(0)
             init_rec["vdot"] = self.work.vdot.numpy().copy()
             init_rec["lam"] = self.work.lam.numpy().copy()
+            for k in ("vdot", "lam"):
+                init_rec[k][self.failed] = self._safe[k][self.failed]
         base = self.work.to_numpy()
+        self._safe = {k: base[k] for k in STATE_KEYS}
         return theta, base, init_rec
 
     def _init_record(self):
@@ -149,7 +185,8 @@ class Rollout:
             raise InputError(f"inputs must have shape (batch {b}, steps, nu {self.n_inputs}), got {u.shape}")
         theta, base, init_rec = self._start(state, theta)
         every = self.checkpoint or max(u.shape[1], 1)
-        tape = Tape(u, theta, base, init_rec, every, records=[] if self.checkpoint is None else None)
+        tape = Tape(u, theta, base, init_rec, every, records=[] if self.checkpoint is None else None,
+                    failed=self.failed)
         y = np.zeros((b, u.shape[1], self.n_outputs))
         for n in range(u.shape[1]):
             if record and self.checkpoint is not None and n % every == 0:
@@ -158,6 +195,8 @@ class Rollout:
             if record and tape.records is not None:
                 tape.records.append(rec)
             y[:, n] = output_values(self.model, self.outputs, rec)
+            y[self.failed, n] = np.nan
+        tape.failed = self.failed.copy()
         return y, tape
 
     def segment(self, tape: Tape, start: int) -> list:
@@ -167,6 +206,9 @@ class Rollout:
         self.pset.set(tape.theta)
         self.jac.invalidate()
         self.work.from_numpy(tape.checkpoints[start])
+        if tape.failed is not None:
+            self.failed = self.jac.skip = tape.failed.copy()
         base = tape.initial
+        self._safe = {k: base[k] for k in STATE_KEYS}
         stop = min(start + tape.every, tape.inputs.shape[1])
         return [self.step(n, tape.inputs[:, n], base) for n in range(start, stop)]

@@ -11,7 +11,7 @@ import numpy as np
 
 from flexwarp.derivatives.blas import single_thread_blas
 from flexwarp.derivatives.outputs import output_jacobian, output_values, state_size
-from flexwarp.derivatives.rollout import Rollout
+from flexwarp.derivatives.rollout import Rollout, identity_where
 from flexwarp.errors import InputError
 
 
@@ -23,6 +23,7 @@ def initial_sensitivity(rollout: Rollout, init_rec) -> np.ndarray:
         return s0
     xp = rollout.jac.xp
     a0, r0 = rollout.jac.initial(init_rec)
+    a0 = identity_where(xp, a0, rollout.failed)
     dz = xp.to_numpy(-xp.solve(a0, r0))
     nq = m.nq
     s0[:, 2 * nq : 3 * nq] = dz[:, :nq]
@@ -49,7 +50,7 @@ def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None
     if s0 is not None:
         sx = sx + np.asarray(s0, float)
     xp = rollout.jac.xp
-    sx = xp.asarray(sx)
+    sx = xp.asarray(np.where(rollout.failed[:, None, None], 0.0, sx))
     nq, n_steps = m.nq, u.shape[1]
     y = np.zeros((m.batch, n_steps, rollout.n_outputs))
     dy = np.zeros((m.batch, n_steps, rollout.n_outputs, rollout.n_params))
@@ -61,4 +62,7 @@ def sensitivities(rollout: Rollout, state, u=None, theta=None, steps: int | None
         sx = px + lin.apply_q(dw[:, :nq])
         y[:, n] = output_values(m, rollout.outputs, rec)
         dy[:, n] = xp.to_numpy(xp.matmul(xp.asarray(output_jacobian(m, rollout.outputs, rec)), sx))
-    return y, dy, xp.to_numpy(sx)
+        y[rollout.failed, n] = np.nan
+    sx = xp.to_numpy(sx).copy()
+    dy[rollout.failed], sx[rollout.failed] = np.nan, np.nan  # on_failure="nan": flagged in rollout.failed
+    return y, dy, sx

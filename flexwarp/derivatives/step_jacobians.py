@@ -205,6 +205,8 @@ class StepJacobians:
     A record holds the state after the step (pose, q, v, vdot, lam), the time before it, xi = h Dq (B, nq) and the
     inputs used (joint_force, drive_target)."""
 
+    skip = None  # (B,) bool: failed instances, solved with the identity (Rollout on_failure="nan")
+
     def __init__(self, model, options: SolverOptions, params, inputs, backend=None):
         if model.inertia != "lumped":
             raise InputError("derivatives support inertia 'lumped' (the consistent inertia's tangent leaves out "
@@ -391,7 +393,10 @@ class StepJacobians:
         self._load(rec)
         self._mass_blocks()
         self._run_launches()
+        skip = self.skip if self.skip is not None and np.any(self.skip) else None
         if self.structured:
+            if self.dev_ops is not None:
+                self.dev_ops.skip = skip
             lin, bq, gk = self._block_linearization()
         else:
             a_k, a_m, a_c = (xp.from_warp(x) for x in self.mats)
@@ -402,6 +407,8 @@ class StepJacobians:
             lin = StepLinearization(c, m.n_node, nq, None, e_cfg, sc, sm, xp.from_warp(self.tan),
                                     xp.from_warp(self.ad), None, None, xp)
             lin.jw = self._iteration_matrix(lin, a_k)
+            if skip is not None:  # a failed instance (Rollout on_failure="nan") solves with the identity
+                lin.jw[xp.index(np.nonzero(skip)[0])] = xp.eye(m.n, int(skip.sum()))
         g_u = self.inputs.jacobian(c.s, gk, bq) if self.inputs.size else np.zeros((m.batch, m.n, 0))
         lin.g_u = xp.asarray(g_u)
         res = [xp.from_warp(r) for r in self.res]
