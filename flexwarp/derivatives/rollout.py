@@ -58,7 +58,7 @@ class Rollout:
     on_failure "raise" (default) refuses a rollout in which any instance fails or is frozen; "nan" carries on: the
     failed instances are flagged (rollout.failed, tape.failed, (B,) bool), their outputs from the failing step on
     and their derivatives come back NaN, and their steps are linearised at the initial state (a regular matrix) so
-    that no other instance's solve sees them (docs/derivatives_adjoint.md §8).
+    that no other instance's solve sees them (docs/derivatives_adjoint.md §2).
     The model is shallow-copied with per-instance parameter arrays (ParamSet); the caller's model is untouched.
     """
 
