@@ -1,7 +1,8 @@
 """Issue 14: one failed instance never touches the others' derivatives. Rollout(..., on_failure="nan") flags a
 frozen or diverged instance (rollout.failed, tape.failed), gives it NaN outputs/gradients/sensitivities, and every
 other instance's gradient (adjoint) and sensitivity (direct) equals its own solo batch-1 run, on the block
-(structured) and the dense path, stored and checkpointed tapes; on_failure="raise" (default) still refuses."""
+(structured) and the dense path (NumPy and torch), stored and checkpointed tapes; on_failure="raise" (default) still
+refuses."""
 import sys
 
 import numpy as np
@@ -33,7 +34,8 @@ def solo(device, u_row, structured, **kw):
 def batch_run(device, freeze=None, u_edit=None, structured=True, **kw):
     model, state, n2 = spring_chain(device, batch=3)
     ro = rollout_spring_chain(model, n2, on_failure="nan", **kw)
-    ro.jac.set_structured(structured)
+    if ro.jac.structured != structured:
+        ro.jac.set_structured(structured)
     if freeze is not None:
         fr = state.frozen.numpy()
         fr[freeze] = 1
@@ -113,6 +115,23 @@ def test_poisoned_step_matrix_stays_apart(device, structured):
         except np.linalg.LinAlgError:
             poisoned = True
     assert poisoned  # without the flag the garbage shows (raises or NaN): the test above is not vacuous
+
+
+def test_torch_backend(device):
+    """backend "torch" (dense, torch.linalg.solve with the identity for the failed): instance 1 frozen, instance 2
+    failing at step 3; instance 0's gradient and sensitivities as on the NumPy backend's solo run."""
+    pytest.importorskip("torch")
+
+    def kick(u):
+        u[2, 3:, 1] = 1e9
+
+    u, failed, res, _ = batch_run(device, freeze=1, u_edit=kick, structured=False, backend="torch")
+    assert failed.tolist() == [False, True, True]
+    ref = solo(device, u[0], False)
+    for got, want in zip(res, ref):
+        np.testing.assert_allclose(got[0], want, rtol=0, atol=1e-12 * np.abs(want).max())
+    for arr in (res[0], res[1], res[3], res[4]):
+        assert np.isnan(arr[1:]).all()
 
 
 def test_raise_is_the_default(device):
