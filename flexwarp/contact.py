@@ -427,3 +427,18 @@ def set_obstacle_pose(model, obstacle: int, position, rotation=None, instances=N
         poses[i, obstacle] = se3np.make(poses[i, obstacle, :3, :3] if rot is None else rot,
                                         _vec3("obstacle.position", pos[k]))
     cm.obstacle_pose.assign(wp.array(poses, dtype=wp.mat44d, device=cm.obstacle_pose.device))
+
+
+# ---- static line-search guard (Sec. 13.6) ----
+def static_trial_ok(model, active, pose, trial_pose, out) -> bool:
+    """Writes into out (B,) int 1 where no contact point of an active instance moves by more than max(d, r) or
+    into the obstacle past its radius between `pose` and `trial_pose` (Sec. 13.6); False (no launch) without
+    contact points."""
+    cm = model.contact
+    if cm is None or cm.n_npoint + cm.n_epoint == 0:
+        return False
+    wp.launch(kernels.static_trial_contact_check, dim=model.batch,
+              inputs=[model.elem_node, cm.npoint_node, cm.npoint_obstacle, cm.npoint_offset, cm.npoint_param,
+                      cm.epoint_elem, cm.epoint_obstacle, cm.epoint_s, cm.epoint_param, *_obstacles(cm), cm.n_npoint,
+                      cm.n_epoint, active, pose, trial_pose], outputs=[out], device=model.device)
+    return True

@@ -440,3 +440,77 @@ def friction_step_limit(
     if sigma < ONE:
         for i in range(n_unknown):
             sol_io[b, i] = sigma * sol_io[b, i]
+
+
+# ---- static line-search guard (Sec. 13.6) ----
+@wp.func
+def trial_point_ok(p0: wp.vec3d, p1: wp.vec3d, kind: int, hw: wp.mat44d, size: wp.vec3d, r: wp.float64):
+    """1 where a point may move from p0 to p1 in one static Newton iteration (Sec. 13.6): its signed distance
+    changes by no more than its radius r, and no point of the straight path p0 -> p1 (8 samples) puts its centre
+    inside the obstacle (d < 0, penetration > r) deeper than it started."""
+    d0, n0, h0 = shape_distance(kind, hw, size, p0)
+    d1, n1, h1 = shape_distance(kind, hw, size, p1)
+    ok = int(1)
+    if wp.abs(d1 - d0) > r:
+        ok = 0
+    for k in range(8):
+        t = wp.float64(k + 1) / wp.float64(8.0)
+        dk, nk, hk = shape_distance(kind, hw, size, p0 + t * (p1 - p0))
+        if dk < ZERO and dk < d0:
+            ok = 0
+    return ok
+
+
+@wp.kernel
+def static_trial_contact_check(
+    # Model:
+    elem_node: wp.array2d(dtype=int),
+    npoint_node: wp.array(dtype=int),
+    npoint_obstacle: wp.array(dtype=int),
+    npoint_offset: wp.array2d(dtype=wp.vec3d),
+    npoint_param: wp.array2d(dtype=vec6d),
+    epoint_elem: wp.array(dtype=int),
+    epoint_obstacle: wp.array(dtype=int),
+    epoint_s: wp.array(dtype=wp.float64),
+    epoint_param: wp.array2d(dtype=vec6d),
+    obstacle_kind: wp.array(dtype=int),
+    obstacle_pose: wp.array2d(dtype=wp.mat44d),
+    obstacle_size: wp.array2d(dtype=wp.vec3d),
+    n_npoint: int,
+    n_epoint: int,
+    # Data in:
+    active_in: wp.array(dtype=int),
+    pose_in: wp.array2d(dtype=wp.mat44d),
+    trial_pose_in: wp.array2d(dtype=wp.mat44d),
+    # Data out:
+    ok_out: wp.array(dtype=int),
+):
+    """ok_out[b] = 1 where every contact point of instance b passes trial_point_ok from the state's poses to the
+    trial poses of a static line search (Sec. 13.6), else 0 (inactive instances: 1)."""
+    b = wp.tid()
+    ok = int(1)
+    if active_in[b] == 0:
+        ok_out[b] = ok
+        return
+    op = obstacle_pose.shape[0]
+    osz = obstacle_size.shape[0]
+    for j in range(n_npoint):
+        node = npoint_node[j]
+        c = npoint_offset[b % npoint_offset.shape[0], j]
+        h0 = pose_in[b, node]
+        h1 = trial_pose_in[b, node]
+        o = npoint_obstacle[j]
+        ok = wp.min(ok, trial_point_ok(lie.pos(h0) + lie.rot(h0) * c, lie.pos(h1) + lie.rot(h1) * c,
+                                       obstacle_kind[o], obstacle_pose[b % op, o], obstacle_size[b % osz, o],
+                                       npoint_param[b % npoint_param.shape[0], j][0]))
+    for j in range(n_epoint):
+        e = epoint_elem[j]
+        na = elem_node[e, 0]
+        nb = elem_node[e, 1]
+        s = epoint_s[j]
+        o = epoint_obstacle[j]
+        ok = wp.min(ok, trial_point_ok((ONE - s) * lie.pos(pose_in[b, na]) + s * lie.pos(pose_in[b, nb]),
+                                       (ONE - s) * lie.pos(trial_pose_in[b, na]) + s * lie.pos(trial_pose_in[b, nb]),
+                                       obstacle_kind[o], obstacle_pose[b % op, o], obstacle_size[b % osz, o],
+                                       epoint_param[b % epoint_param.shape[0], j][0]))
+    ok_out[b] = ok

@@ -111,9 +111,10 @@ def newton_line_search(sysm: StaticSystem, run: np.ndarray, max_iter: int, tol: 
                 break
             sysm.update_stress(searching, alpha, sysm.sol_r)
             sysm.make_trial(searching, alpha, sysm.sol_r)
-            norm = _newton_step(sysm, searching, trial=True)
-            iters[searching] += 1
-            ok = searching & (norm <= (1.0 - alpha / 4.0) * norm0)
+            moved = searching & sysm.trial_contact_ok(searching)  # contact step bound (13.6)
+            norm = _newton_step(sysm, moved, trial=True)
+            iters[moved] += 1
+            ok = moved & (norm <= (1.0 - alpha / 4.0) * norm0)
             sysm.apply(ok, alpha, sysm.sol_r)
             sol = np.where(ok[:, None], sysm.sol_bar.numpy(), sol)
             norm0 = np.where(ok, norm, norm0)

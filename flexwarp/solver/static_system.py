@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from flexwarp.contact import static_trial_ok
 from flexwarp.kernels import linear_solvers, statics
 from flexwarp.kernels.lie import vec6d
 from flexwarp.model import Model, State
@@ -44,6 +45,8 @@ class StaticSystem:
         self.trial_q = z(b, max(model.n_jcoord, 1))
         self.trial_lam = z(b, max(model.nc, 1))
         self.assemblies = np.zeros(b, int)  # Newton assemblies (iteration matrices) of each instance, all counted
+        has_contact = model.contact is not None and model.contact.n_npoint + model.contact.n_epoint > 0
+        self.contact_ok = wp.zeros(b, dtype=int, device=dev) if has_contact else None
 
     # ---- masks and scalars ----
     def set_active(self, mask: np.ndarray):
@@ -108,6 +111,15 @@ class StaticSystem:
         wp.launch(statics.static_trial, dim=m.batch,
                   inputs=[self.ws.active, sol, self.step, m.n_node, m.nq, s.pose, s.q, s.lam],
                   outputs=[self.trial_pose, self.trial_q, self.trial_lam], device=m.device)
+
+    def trial_contact_ok(self, mask: np.ndarray) -> np.ndarray:
+        """(B,) bool: the trial point of make_trial keeps every contact point of the instances in mask within its
+        step bound (Sec. 13.6); all True (no launch) without contact."""
+        if self.contact_ok is None:
+            return np.ones(self.model.batch, bool)
+        self.set_active(mask)
+        static_trial_ok(self.model, self.ws.active, self.state.pose, self.trial_pose, self.contact_ok)
+        return self.contact_ok.numpy() != 0
 
     def solve(self, resid, out) -> np.ndarray:
         """out = -S^-1 resid with the matrix of the last assembly, for the active instances; returns the singular
