@@ -65,3 +65,16 @@ def test_guard_is_absent_without_contact(device):
     assert StaticSystem(model, state, np.zeros(0, np.int32)).contact_ok is None
     out = wp.zeros(1, dtype=int, device=model.device)
     assert not static_trial_ok(model, out, state.pose, state.pose, out)
+
+
+def test_line_search_carries_the_weight_of_a_beam_on_the_ground(device):
+    """The guard leaves an ordinary contact case alone: the ground beam of tests/test_contact.py carries its weight
+    with the line search too (against the weight, as the Newton test there)."""
+    from test_contact import beam_on_ground
+
+    b, _, weight = beam_on_ground(free=False)
+    model, state = b.finalize(device=device)
+    res = solve_static(model, state, max_iter=60, method="line_search")
+    assert res.converged[0]
+    np.testing.assert_allclose(contact_forces(model, state)["total"][0], [0.0, 0.0, weight], rtol=1e-9,
+                               atol=1e-9 * weight)
