@@ -15,7 +15,7 @@ import re
 import stat
 import tomllib
 
-from flexwarp.errors import InputError
+from flexwarp.errors import InputError, one_line
 
 MAX_INPUT_MB_ENV = "FLEXWARP_MAX_INPUT_MB"
 DEFAULT_MAX_INPUT_MB = 4.0
@@ -26,13 +26,6 @@ MAX_INT_DIGITS = 30
 """Longest integer literal in a TOML input (an int64 has 19 digits)."""
 MAX_LINE = 100_000
 """Longest line of a TOML input [characters] (the longest array of the formats is a 6x6 matrix)."""
-
-_WS = re.compile(r"\s*\n\s*")
-
-
-def one_line(text: str) -> str:
-    """`text` on one line: every line break (with the indentation around it) becomes one space."""
-    return _WS.sub(" ", str(text)).strip()
 
 
 def max_input_bytes() -> int:
