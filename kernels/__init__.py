@@ -13,6 +13,7 @@ One file, one job:
   follower_moment     distributed follower moments lumped into the element slots (Sec. 11.4)
   drive_law           prescribed joint motion q(t) (Sec. 4.4)
   joints              joint constraints, their gradients and the passive coordinates' rows (Sec. 4.2)
+  joint_stiffness     the joints' geometric stiffness d(B^T lambda)/dx by differences (Sec. 4.2, 14.7)
   joint_charts        re-charting of planar and spherical joint coordinates past pi (Sec. 4.2)
   linear_solvers      structured elimination and dense LU of the Newton system
   block_jacobians     step-derivative blocks J_w, E_cfg from the assembled blocks; block products (derivatives)

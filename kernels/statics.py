@@ -6,6 +6,7 @@ import warp as wp
 from flexwarp.kernels import joints, lie
 from flexwarp.kernels.arrays import read6
 from flexwarp.kernels.codes import DriveKind
+from flexwarp.kernels.joint_stiffness import NLOC, joint_force_column
 from flexwarp.kernels.lie import mat63d, mat66d, vec6d
 
 wp.set_module_options({"enable_backward": False})
@@ -250,14 +251,6 @@ def combine_increments(
     sol_out[b, k] = sol_r_in[b, k] + dlam_in[b] * sol_f_in[b, k]
 
 
-@wp.func
-def multiplier_forces(ha: wp.mat44d, ca: wp.mat44d, hb: wp.mat44d, cb: wp.mat44d, axes: mat63d, q: wp.vec3d,
-                      lam: vec6d):
-    """B_A^T lambda, B_B^T lambda, B_q^T lambda of one joint (4.3)."""
-    phi, ba, bb, bq = joints.joint_residual(ha, ca, hb, cb, axes, q)
-    return wp.transpose(ba) * lam, wp.transpose(bb) * lam, wp.transpose(bq) * lam
-
-
 @wp.kernel
 def joint_multiplier_stiffness(
     # Model:
@@ -284,8 +277,8 @@ def joint_multiplier_stiffness(
     mat_io: wp.array3d(dtype=wp.float64),
 ):
     """Statics' exact tangent (14.7): adds d(B^T lambda)/dx, the configuration derivative of the multiplier forces
-    that the shared assembly leaves out, to the dense matrix (B, n, n), by central differences of
-    multiplier_forces over the joint's unknowns (node A, node B, its passive coordinates; held ones skipped).
+    that the shared assembly leaves out, to the dense matrix (B, n, n), column by column over the joint's unknowns
+    (node A, node B, its passive coordinates; held ones skipped) by kernels.joint_stiffness.
     dim = (n_joint, batch)."""
     j, b = wp.tid()
     if active_in[b] == 0:
@@ -304,31 +297,23 @@ def joint_multiplier_stiffness(
     lam = read6(lam_in, b, 6 * (j))
     nq_node = 6 * n_node
     passive = kind == wp.static(DriveKind.PASSIVE.value)
-    for u in range(15):
+    for u in range(NLOC):
         col = -1
-        da = vec6d()
-        db = vec6d()
-        dq = wp.vec3d()
         if u < 6 and pa >= 0:
             col = 6 * pa + u
-            da[u] = eps
         elif u >= 6 and u < 12 and pc >= 0:
             col = 6 * pc + u - 6
-            db[u - 6] = eps
         elif u >= 12 and passive and u - 12 < ncoord:
             if coord_held[adr + u - 12] == 0:
                 col = nq_node + adr + u - 12
-                dq[u - 12] = eps
         if col >= 0:
-            fap, fbp, fqp = multiplier_forces(ha * lie.se3_exp(da), ca, hb * lie.se3_exp(db), cb, axes, q + dq, lam)
-            fam, fbm, fqm = multiplier_forces(ha * lie.se3_exp(-da), ca, hb * lie.se3_exp(-db), cb, axes, q - dq, lam)
-            inv = lie.ONE / (lie.TWO * eps)
+            ga, gb, gq = joint_force_column(ha, ca, hb, cb, axes, q, lam, u, eps)
             for r in range(6):
                 if pa >= 0:
-                    wp.atomic_add(mat_io, b, 6 * pa + r, col, (fap[r] - fam[r]) * inv)
+                    wp.atomic_add(mat_io, b, 6 * pa + r, col, ga[r])
                 if pc >= 0:
-                    wp.atomic_add(mat_io, b, 6 * pc + r, col, (fbp[r] - fbm[r]) * inv)
+                    wp.atomic_add(mat_io, b, 6 * pc + r, col, gb[r])
             if passive:
                 for c in range(ncoord):
                     if coord_held[adr + c] == 0:
-                        wp.atomic_add(mat_io, b, nq_node + adr + c, col, (fqp[c] - fqm[c]) * inv)
+                        wp.atomic_add(mat_io, b, nq_node + adr + c, col, gq[c])

@@ -1,17 +1,16 @@
 """Kernels of the step derivatives (flexwarp.derivatives; docs/derivatives_adjoint.md): the per-node maps of a
 converged step, T_SE3(h Dq) and Ad_{exp(-h Dq)}, and the joints' geometric stiffness d(B^T lambda)/d(config), the
-term the Newton iteration matrix leaves out (kernels.joints), by a fourth-order central difference of the joint
-forces computed by kernels.joints.joint_residual."""
+term the Newton iteration matrix leaves out, by kernels.joint_stiffness."""
 import warp as wp
 
 from flexwarp.kernels import lie
 from flexwarp.kernels.arrays import read6
+from flexwarp.kernels.joint_stiffness import NLOC, joint_force_column
 from flexwarp.kernels.joints import joint_coords, joint_residual, node_pose
-from flexwarp.kernels.lie import mat63d, mat66d, vec6d
+from flexwarp.kernels.lie import mat63d, mat66d
 
 wp.set_module_options({"enable_backward": False})
 
-NLOC = 15  # local perturbation (d_A (6), d_B (6), dq (3)) and local force (f_A, f_B, f_q) size of one joint
 
 
 @wp.kernel
@@ -28,31 +27,6 @@ def node_step_maps(
     x = h * read6(dq_in, b, 6 * i)
     tan_out[b, i] = lie.se3_tan(x)
     ad_out[b, i] = lie.adjoint(lie.se3_exp(-x))
-
-
-@wp.func
-def unit6(d: int, e: wp.float64):
-    x = vec6d()
-    x[d] = e
-    return x
-
-
-@wp.func
-def joint_forces(ha: wp.mat44d, ca: wp.mat44d, hb: wp.mat44d, cb: wp.mat44d, axes: mat63d, q: wp.vec3d,
-                 lam: vec6d, d: int, e: wp.float64):
-    """Joint forces (B_A^T lam, B_B^T lam, B_q^T lam) with local coordinate d (0..14) perturbed by e: H_A exp(e),
-    H_B exp(e) (right-trivialised) or q + e."""
-    pa = ha
-    pb = hb
-    qq = wp.vec3d(q[0], q[1], q[2])
-    if d < 6:
-        pa = ha * lie.se3_exp(unit6(d, e))
-    elif d < 12:
-        pb = hb * lie.se3_exp(unit6(d - 6, e))
-    else:
-        qq[d - 12] = qq[d - 12] + e
-    phi, ba, bb, bq = joint_residual(pa, ca, pb, cb, axes, qq)
-    return wp.transpose(ba) * lam, wp.transpose(bb) * lam, wp.transpose(bq) * lam
 
 
 @wp.kernel
@@ -102,14 +76,7 @@ def joint_geometric_stiffness(
     for d in range(NLOC):
         if (d < 6 and pa < 0) or (d >= 6 and d < 12 and pc < 0) or (d >= 12 and d - 12 >= ncoord):
             continue
-        a1, b1, q1 = joint_forces(ha, ca, hb, cb, axes, q, lam, d, eps)
-        a2, b2, q2 = joint_forces(ha, ca, hb, cb, axes, q, lam, d, -eps)
-        a3, b3, q3 = joint_forces(ha, ca, hb, cb, axes, q, lam, d, lie.TWO * eps)
-        a4, b4, q4 = joint_forces(ha, ca, hb, cb, axes, q, lam, d, -lie.TWO * eps)
-        w = wp.float64(1.0) / (wp.float64(12.0) * eps)
-        ga = (wp.float64(8.0) * (a1 - a2) - (a3 - a4)) * w
-        gb = (wp.float64(8.0) * (b1 - b2) - (b3 - b4)) * w
-        gq = (wp.float64(8.0) * (q1 - q2) - (q3 - q4)) * w
+        ga, gb, gq = joint_force_column(ha, ca, hb, cb, axes, q, lam, d, eps)
         for r in range(6):
             gk_out[b, j, r, d] = ga[r]
             gk_out[b, j, 6 + r, d] = gb[r]

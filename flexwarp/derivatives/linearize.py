@@ -23,6 +23,7 @@ import numpy as np
 import warp as wp
 
 from flexwarp import se3np
+from flexwarp.derivatives.joint_stiffness import joint_stiffness
 from flexwarp.errors import InputError
 from flexwarp.kernels.codes import DriveKind
 from flexwarp.model import Model, State
@@ -139,22 +140,14 @@ def _fd_columns(probe: _Probe, force, columns, step):
     return out
 
 
-def _joint_columns(model: Model):
-    """Unknowns the multiplier forces depend on: the nodes joints attach to and the passive coordinates."""
-    nodes = set(model.joint_parent.numpy()[: model.n_joint]) | set(model.joint_child.numpy()[: model.n_joint])
-    cols = [6 * i + k for i in sorted(n for n in nodes if n >= 0) for k in range(6)]
-    return cols + list(range(6 * model.n_node, model.nq))
-
-
 def _omitted_stiffness(probe: _Probe, step):
     """The configuration derivatives the iteration matrix leaves out (module docstring), (B, nq, nq)."""
     m = probe.model
     nq = m.nq
     extra = np.zeros((m.batch, nq, nq))
     if m.n_joint and np.any(probe.lam.numpy()):
-        cols = _joint_columns(m)
-        multiplier_force = lambda: probe.eval()[:, :nq] - probe.eval(zero=("lam",))[:, :nq]  # noqa: E731
-        extra[:, :, cols] += _fd_columns(probe, multiplier_force, cols, step)
+        st = probe.state
+        extra += joint_stiffness(m, probe.pose, probe.q, probe.lam, st.time, st.drive_target)
     moving = np.any(probe.v.numpy()) or np.any(probe.vdot.numpy())
     if m.inertia == "consistent" and m.n_elem and (moving or np.any(m.gravity)):
         # inertia and gravity forces (the rest cancels exactly) minus the part of their tangent assembled

@@ -11,12 +11,11 @@ gradient.
 from __future__ import annotations
 
 import numpy as np
-import warp as wp
 
 from flexwarp.derivatives.blas import single_thread_blas
+from flexwarp.derivatives.joint_stiffness import add_joint_stiffness, launch_joint_stiffness
 from flexwarp.derivatives.outputs import output_jacobian, output_values, state_size
 from flexwarp.derivatives.rollout import STATE_KEYS, Rollout
-from flexwarp.kernels import step_derivatives as sk
 from flexwarp.kernels.codes import Status, status_text
 from flexwarp.solver.static import held_coordinates
 
@@ -35,14 +34,8 @@ def _static_system(rollout: Rollout, state):
     mat = jac.mats[0].numpy().copy()
     if m.n_joint:
         ws, st = jac.ws, jac.st
-        wp.launch(sk.joint_geometric_stiffness, dim=(m.n_joint, m.batch),
-                  inputs=[m.joint_parent, m.joint_child, m.joint_ncoord, m.joint_coord_adr, m.joint_drive,
-                          m.joint_frame_parent, m.joint_frame_child, m.joint_axes, m.drive_params, ws.pose, ws.q,
-                          ws.lam, st.time, wp.float64(0.0), st.drive_target, wp.float64(1e-3)],
-                  outputs=[jac.gk, jac.bq], device=m.device)
-        gk = jac.gk.numpy()
-        for j, (loc, glo) in enumerate(jac._gk_maps):
-            mat[:, glo[:, None], glo[None, :]] += gk[:, j][:, loc[:, None], loc[None, :]]
+        launch_joint_stiffness(m, ws.pose, ws.q, ws.lam, st.time, 0.0, st.drive_target, jac.gk, jac.bq)
+        add_joint_stiffness(mat, jac.gk.numpy(), jac._gk_maps)
     res = [r.numpy() for r in jac.res]
     g = np.stack([r - res[0] for r in res[1:]], axis=2) if len(res) > 1 else np.zeros((m.batch, m.n, 0))
     return mat, g

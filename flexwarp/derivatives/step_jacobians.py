@@ -24,6 +24,7 @@ import warp as wp
 from flexwarp.builder import make_state
 from flexwarp.derivatives.backend import NumpyBackend
 from flexwarp.derivatives.block_ops import DeviceBlockOps, HostBlockOps, host_sets, put
+from flexwarp.derivatives.joint_stiffness import joint_index_maps, launch_joint_stiffness
 from flexwarp.derivatives.structured import BLOCK_NAMES, BlockAlgebra, add_geometric, block_plan, iteration_blocks
 from flexwarp.errors import InputError
 from flexwarp.kernels import step_derivatives as sk
@@ -33,7 +34,6 @@ from flexwarp.solver.newton_system import assemble, dense_matrix
 from flexwarp.solver.options import SolverOptions, alpha_coefficients
 from flexwarp.solver.workspace import Workspace, block_array
 
-GK_EPS = 1e-3  # step of the 4th-order central difference of the joint forces (truncation ~ eps^4)
 REFINE = 2  # iterative-refinement steps of the structured solves
 
 
@@ -232,7 +232,7 @@ class StepJacobians:
         self.st_u = [dataclasses.replace(self.st, **{f: wp.clone(getattr(self.st, f))}) for f, _, _ in lin_cols]
         self.use_graphs = options.use_graphs
         self._graph = None
-        self._gk_maps = self._joint_index_maps()
+        self._gk_maps = joint_index_maps(self.model)
         self._mass_valid = False
         self._setup_blocks()
 
@@ -288,24 +288,6 @@ class StepJacobians:
             self._assemble(self.model, 0.0, 0.0, self.coef.s, 0.0, self.coef.h, blk_out=self.blk[1])
             self._mass_valid = True
 
-    def _joint_index_maps(self):
-        """Per joint: (local rows, global rows, local cols, global cols) of its geometric-stiffness block."""
-        m = self.model
-        jp, jc = m.joint_parent.numpy()[: m.n_joint], m.joint_child.numpy()[: m.n_joint]
-        adr, nco = m.joint_coord_adr.numpy()[: m.n_joint], m.joint_ncoord.numpy()[: m.n_joint]
-        maps = []
-        for j in range(m.n_joint):
-            loc, glo = [], []
-            for node, off in ((jp[j], 0), (jc[j], 6)):
-                if node >= 0:
-                    loc += list(range(off, off + 6))
-                    glo += list(range(6 * node, 6 * node + 6))
-            if adr[j] >= 0:  # passive: its coordinates are unknowns and have rows
-                loc += list(range(12, 12 + nco[j]))
-                glo += list(range(6 * m.n_node + adr[j], 6 * m.n_node + adr[j] + nco[j]))
-            maps.append((np.array(loc, int), np.array(glo, int)))
-        return maps
-
     def _load(self, rec):
         ws, st = self.ws, self.st
         for arr, name in ((ws.pose, "pose"), (ws.q, "q"), (ws.v, "v"), (ws.vdot, "vdot"), (ws.lam, "lam"),
@@ -351,12 +333,8 @@ class StepJacobians:
         for su, ru in zip(self.st_u, self.res_u):
             self._assemble(m, s, s, 0.0, 0.0, h, res_out=ru, state=su)
         if m.n_joint:
-            wp.launch(sk.joint_geometric_stiffness, dim=(m.n_joint, m.batch),
-                      inputs=[m.joint_parent, m.joint_child, m.joint_ncoord, m.joint_coord_adr, m.joint_drive,
-                              m.joint_frame_parent, m.joint_frame_child, m.joint_axes, m.drive_params, self.ws.pose,
-                              self.ws.q, self.ws.lam, self.st.time, wp.float64(h), self.st.drive_target,
-                              wp.float64(GK_EPS)],
-                      outputs=[self.gk, self.bq], device=m.device)
+            launch_joint_stiffness(m, self.ws.pose, self.ws.q, self.ws.lam, self.st.time, h, self.st.drive_target,
+                                   self.gk, self.bq)
         wp.launch(sk.node_step_maps, dim=(m.batch, m.n_node), inputs=[self.xi, wp.float64(1.0)],
                   outputs=[self.tan, self.ad], device=m.device)
         if self.structured and self.dev_ops is not None:

@@ -95,7 +95,7 @@ class StaticSystem:
             wp.launch(statics.joint_multiplier_stiffness, dim=(m.n_joint, m.batch),
                       inputs=[m.joint_parent, m.joint_child, m.joint_ncoord, m.joint_coord_adr, m.joint_drive,
                               m.joint_frame_parent, m.joint_frame_child, m.joint_axes, m.drive_params, m.n_node,
-                              self.coord_held, ws.active, pose, q, lam, s.time, s.drive_target, wp.float64(1e-6)],
+                              self.coord_held, ws.active, pose, q, lam, s.time, s.drive_target, wp.float64(1e-3)],
                       outputs=[ws.mat], device=dev)
 
     def matrix(self) -> np.ndarray:
