@@ -1,4 +1,4 @@
-"""Joint-coordinate step of rigid trees (formulation Sec. 17): one fused kernel per step, one thread per instance.
+"""Joint-coordinate step of rigid trees (formulation Sec. 15): one fused kernel per step, one thread per instance.
 
 Generalized-alpha (Chung-Hulbert, Sec. 5.1 coefficients) on the passive joint coordinates q of a tree of rigid
 bodies (node frames) joined by 0- or 1-coordinate joints; inside the kernel Newton iterations on
@@ -27,7 +27,8 @@ BODY_DRIVEN = 2
 vecD = wp.types.vector(MAX_DOF, wp.float64)
 matD = wp.types.matrix((MAX_DOF, MAX_DOF), wp.float64)
 
-FD_REL = wp.constant(wp.float64(1.0e-7))  # relative step of the directional differences (Sec. 17.3)
+FD_REL = wp.constant(wp.float64(1.0e-7))  # relative step of the directional differences (Sec. 15.3)
+JACOBIAN_EVERY = wp.constant(2)  # Newton iterations between two evaluations of the iteration matrix
 
 
 @wp.struct
@@ -61,9 +62,10 @@ class Tree:
 
 @wp.struct
 class Scratch:
-    """Per-instance work arrays, all (B, nn): joint values (q, qdot, qddot) of each body's joint, relative pose
+    """Per-instance work arrays, all (nn, B): joint values (q, qdot, qddot) of each body's joint, relative pose
     G = H_parent^-1 H, world pose H, motion axis S (body frame), twist V, acceleration A (gravity included by the
-    base-acceleration trick), body wrench F, composite inertia."""
+    base-acceleration trick), body wrench F, composite inertia; per instance (B,) the iteration matrix kept from the
+    last step and the c_q it was made with."""
 
     jq: wp.array2d(dtype=wp.vec3d)
     rel: wp.array2d(dtype=wp.mat44d)
@@ -73,9 +75,11 @@ class Scratch:
     acc: wp.array2d(dtype=vec6d)
     frc: wp.array2d(dtype=vec6d)
     ic: wp.array2d(dtype=mat66d)
+    jac: wp.array(dtype=matD)
+    jac_cq: wp.array(dtype=wp.float64)
 
 
-# ---- spatial algebra in the [U; W] body-frame convention (Sec. 1, 17.1) ----
+# ---- spatial algebra in the [U; W] body-frame convention (Sec. 1, 15.1) ----
 @wp.func
 def ad_inv_apply(g: wp.mat44d, x: vec6d):
     """Ad_{G^-1} x: a parent-frame twist in the child frame, [R^T (u - p x w); R^T w]."""
@@ -121,7 +125,7 @@ def axis_column(m: mat63d):
     return vec6d(m[0, 0], m[1, 0], m[2, 0], m[3, 0], m[4, 0], m[5, 0])
 
 
-# ---- the tree algorithms (Sec. 17.2) ----
+# ---- the tree algorithms (Sec. 15.2) ----
 @wp.func
 def load_joint_values(t: Tree, s: Scratch, b: int, q: vecD, qd: vecD, qdd: vecD, time: wp.float64,
                       drive_target: wp.array2d(dtype=wp.vec3d)):
@@ -138,7 +142,7 @@ def load_joint_values(t: Tree, s: Scratch, b: int, q: vecD, qd: vecD, qdd: vecD,
             p = t.drive_params[b % t.drive_params.shape[0], 3 * j]
             dq, dqd, dqdd = drive_eval(t.joint_drive[j], p, time, drive_target[b, 3 * j])
             val = wp.vec3d(dq, dqd, dqdd)
-        s.jq[b, i] = val
+        s.jq[i, b] = val
 
 
 @wp.func
@@ -150,19 +154,19 @@ def kinematics(t: Tree, s: Scratch, b: int):
         j = t.joint[i]
         cb = t.frame_child[bf, j]
         a = axis_column(t.axes[b % t.axes.shape[0], j])
-        jq = s.jq[b, i]
+        jq = s.jq[i, b]
         g = t.frame_parent[bf, j] * joint_exp(a, jq[0]) * lie.se3_inv(cb)
         sv = lie.adjoint(cb) * a
         p = t.parent[i]
         vp = vec6d()
         hp = wp.identity(4, wp.float64)
         if p >= 0:
-            vp = s.vel[b, p]
-            hp = s.pose[b, p]
-        s.rel[b, i] = g
-        s.pose[b, i] = hp * g
-        s.axis[b, i] = sv
-        s.vel[b, i] = ad_inv_apply(g, vp) + sv * jq[1]
+            vp = s.vel[p, b]
+            hp = s.pose[p, b]
+        s.rel[i, b] = g
+        s.pose[i, b] = hp * g
+        s.axis[i, b] = sv
+        s.vel[i, b] = ad_inv_apply(g, vp) + sv * jq[1]
 
 
 @wp.func
@@ -177,24 +181,24 @@ def rnea(t: Tree, s: Scratch, b: int, load_factor: wp.float64):
         p = t.parent[i]
         ap = ground
         if p >= 0:
-            ap = s.acc[b, p]
-        jq = s.jq[b, i]
-        sv = s.axis[b, i]
-        v = s.vel[b, i]
-        a = ad_inv_apply(s.rel[b, i], ap) + sv * jq[2] + ad_apply(v, sv * jq[1])
-        s.acc[b, i] = a
+            ap = s.acc[p, b]
+        jq = s.jq[i, b]
+        sv = s.axis[i, b]
+        v = s.vel[i, b]
+        a = ad_inv_apply(s.rel[i, b], ap) + sv * jq[2] + ad_apply(v, sv * jq[1])
+        s.acc[i, b] = a
         m = t.node_mass[bm, i]
         f = m * a - ad_t_apply(v, m * v)
         fl = t.node_load[bl, i]
         if wp.length_sq(fl) > lie.ZERO:  # dead load, inertial frame -> body frame
-            rt = wp.transpose(lie.rot(s.pose[b, i]))
+            rt = wp.transpose(lie.rot(s.pose[i, b]))
             f = f - load_factor * lie.twist(rt * lie.lin(fl), rt * lie.ang(fl))
-        s.frc[b, i] = f
+        s.frc[i, b] = f
     for k in range(t.n_body - 1, -1, -1):
         i = t.order[k]
         p = t.parent[i]
         if p >= 0:
-            s.frc[b, p] = s.frc[b, p] + ad_inv_t_apply(s.rel[b, i], s.frc[b, i])
+            s.frc[p, b] = s.frc[p, b] + ad_inv_t_apply(s.rel[i, b], s.frc[i, b])
 
 
 @wp.func
@@ -204,27 +208,27 @@ def crba(t: Tree, s: Scratch, b: int):
     bm = b % t.node_mass.shape[0]
     for k in range(t.n_body):
         i = t.order[k]
-        s.ic[b, i] = t.node_mass[bm, i]
+        s.ic[i, b] = t.node_mass[bm, i]
     for k in range(t.n_body - 1, -1, -1):
         i = t.order[k]
         p = t.parent[i]
         if p >= 0:
-            x = lie.adjoint(lie.se3_inv(s.rel[b, i]))
-            s.ic[b, p] = s.ic[b, p] + wp.transpose(x) * s.ic[b, i] * x
+            x = lie.adjoint(lie.se3_inv(s.rel[i, b]))
+            s.ic[p, b] = s.ic[p, b] + wp.transpose(x) * s.ic[i, b] * x
     mm = matD()
     for k in range(t.n_body):
         i = t.order[k]
         d = t.dof[i]
         if d >= 0:
-            f = s.ic[b, i] * s.axis[b, i]
-            mm[d, d] = wp.dot(s.axis[b, i], f)
+            f = s.ic[i, b] * s.axis[i, b]
+            mm[d, d] = wp.dot(s.axis[i, b], f)
             j = i
             while t.parent[j] >= 0:
-                f = ad_inv_t_apply(s.rel[b, j], f)
+                f = ad_inv_t_apply(s.rel[j, b], f)
                 j = t.parent[j]
                 dj = t.dof[j]
                 if dj >= 0:
-                    val = wp.dot(s.axis[b, j], f)
+                    val = wp.dot(s.axis[j, b], f)
                     mm[d, dj] = val
                     mm[dj, d] = val
     return mm
@@ -233,7 +237,7 @@ def crba(t: Tree, s: Scratch, b: int):
 @wp.func
 def residual(t: Tree, s: Scratch, b: int, q: vecD, qd: vecD, qdd: vecD, time: wp.float64, load_factor: wp.float64,
              joint_force: wp.array2d(dtype=wp.float64), drive_target: wp.array2d(dtype=wp.vec3d)):
-    """r = S^T F + c qdot + k (q - q_rest) - tau of each passive coordinate (Sec. 17.2, the joint rows of Sec. 4)."""
+    """r = S^T F + c qdot + k (q - q_rest) - tau of each passive coordinate (Sec. 15.2, the joint rows of Sec. 4)."""
     load_joint_values(t, s, b, q, qd, qdd, time, drive_target)
     kinematics(t, s, b)
     rnea(t, s, b, load_factor)
@@ -245,7 +249,7 @@ def residual(t: Tree, s: Scratch, b: int, q: vecD, qd: vecD, qdd: vecD, time: wp
         if d >= 0:
             j = t.joint[i]
             spring = t.stiffness[b % t.stiffness.shape[0], j][0] * (q[d] - t.rest[b % t.rest.shape[0], j][0])
-            r[d] = wp.dot(s.axis[b, i], s.frc[b, i]) + t.damping[bj, j][0] * qd[d] + spring - joint_force[b, d]
+            r[d] = wp.dot(s.axis[i, b], s.frc[i, b]) + t.damping[bj, j][0] * qd[d] + spring - joint_force[b, d]
     return r
 
 
@@ -253,7 +257,7 @@ def residual(t: Tree, s: Scratch, b: int, q: vecD, qd: vecD, qdd: vecD, time: wp
 def iteration_matrix(t: Tree, s: Scratch, b: int, q: vecD, qd: vecD, x: vecD, r: vecD, cq: wp.float64,
                      cv: wp.float64, time: wp.float64, load_factor: wp.float64,
                      joint_force: wp.array2d(dtype=wp.float64), drive_target: wp.array2d(dtype=wp.vec3d)):
-    """dr/dx = M + cv C_t + cq K_t (Sec. 17.3): M from crba (on the kinematics residual() left), the rest column by
+    """dr/dx = M + cv C_t + cq K_t (Sec. 15.3): M from crba (on the kinematics residual() left), the rest column by
     column from (r(q + cq e eps, qd + cv e eps) - r) / eps."""
     n = t.n_dof
     jac = crba(t, s, b)
@@ -313,10 +317,10 @@ def write_outputs(t: Tree, s: Scratch, b: int, n_node: int, pose_out: wp.array2d
     """Node poses, body twists and accelerations (gravity's base acceleration taken out: A + [R^T g; 0])."""
     for k in range(t.n_body):
         i = t.order[k]
-        h = s.pose[b, i]
+        h = s.pose[i, b]
         pose_out[b, i] = h
-        v = s.vel[b, i]
-        a = s.acc[b, i] + lie.twist(wp.transpose(lie.rot(h)) * t.gravity, wp.vec3d())
+        v = s.vel[i, b]
+        a = s.acc[i, b] + lie.twist(wp.transpose(lie.rot(h)) * t.gravity, wp.vec3d())
         for c in range(6):
             v_out[b, 6 * i + c] = v[c]
             vdot_out[b, 6 * i + c] = a[c]
@@ -363,7 +367,7 @@ def step(
     fail_time_io: wp.array(dtype=wp.float64),
     newton_iters_io: wp.array(dtype=int),
 ):
-    """One generalized-alpha step of one instance (Sec. 17.3); init = 1 with h = 0 gives the initial accelerations
+    """One generalized-alpha step of one instance (Sec. 15.3); init = 1 with h = 0 gives the initial accelerations
     M qddot_0 = -r(q_0, qdot_0, 0) and a_0 = qddot_0. A failed instance is frozen at its last good state."""
     b = wp.tid()
     if frozen_io[b] != 0:
@@ -394,11 +398,18 @@ def step(
     iters = int(0)
     if n > 0:
         status = int(wp.static(Status.NOT_CONVERGED.value))
+        jac = scratch.jac[b]
+        # the matrix of the last step is kept unless it was made for another h or needed more than 2 iterations
+        stale = init != 0 or newton_iters_io[b] > 2 or scratch.jac_cq[b] != cq
         for it in range(max_iter):
             q = q_p + cq * x
             qd = qd_p + cv * x
             r = residual(tree, scratch, b, q, qd, x, t1, lf, joint_force_in, drive_target_in)
-            jac = iteration_matrix(tree, scratch, b, q, qd, x, r, cq, cv, t1, lf, joint_force_in, drive_target_in)
+            if (it == 0 and stale) or (it > 0 and it % JACOBIAN_EVERY == 0):  # the converged x depends on r only
+                jac = iteration_matrix(tree, scratch, b, q, qd, x, r, cq, cv, t1, lf, joint_force_in,
+                                       drive_target_in)
+                scratch.jac[b] = jac
+                scratch.jac_cq[b] = cq
             dx, ok = lu_solve(jac, -r, n)
             iters = it + 1
             if ok == 0:

@@ -1,4 +1,4 @@
-"""Joint coordinates for rigid trees (flexwarp.solver.rigid_tree, formulation Sec. 17) against independent
+"""Joint coordinates for rigid trees (flexwarp.solver.rigid_tree, formulation Sec. 15) against independent
 references: the double pendulum's Lagrange equations written here by hand (integrated by scipy), flexwarp's nodal
 formulation, energy conservation, the analytic slider, and finite differences of every tangent."""
 from __future__ import annotations

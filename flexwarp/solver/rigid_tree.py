@@ -1,4 +1,4 @@
-"""Joint coordinates for scenes of rigid bodies only (formulation Sec. 17): the tree analysis of a finalized Model
+"""Joint coordinates for scenes of rigid bodies only (formulation Sec. 15): the tree analysis of a finalized Model
 and the solver JointCoordinates, with GeneralizedAlpha's surface (initialize, step).
 
 A scene qualifies when it has no beam element, tendon, rest-strain or follower-moment input or contact pair, every
@@ -100,16 +100,18 @@ class RigidTree:
     @staticmethod
     def scratch(batch: int, n_node: int, device) -> kernels.Scratch:
         s = kernels.Scratch()
-        shape = (batch, max(n_node, 1))
+        shape = (max(n_node, 1), batch)  # body-major: neighbouring threads read neighbouring entries
         s.jq = wp.zeros(shape, dtype=wp.vec3d, device=device)
         for key, dtype in (("rel", wp.mat44d), ("pose", wp.mat44d), ("axis", kernels.vec6d), ("vel", kernels.vec6d),
                            ("acc", kernels.vec6d), ("frc", kernels.vec6d), ("ic", kernels.mat66d)):
             setattr(s, key, wp.zeros(shape, dtype=dtype, device=device))
+        s.jac = wp.zeros(batch, dtype=kernels.matD, device=device)
+        s.jac_cq = wp.full(batch, -1.0, dtype=wp.float64, device=device)
         return s
 
 
 class JointCoordinates:
-    """Generalized-alpha on the joint coordinates of a rigid tree (Sec. 17); the same surface as GeneralizedAlpha.
+    """Generalized-alpha on the joint coordinates of a rigid tree (Sec. 15); the same surface as GeneralizedAlpha.
 
     Usage: sim = JointCoordinates(model, SolverOptions(dt=1e-2)); sim.initialize(state); sim.step(state).
     Uses dt, rho_inf, max_iter, atol, rtol of the options (scaled, linear_solver and use_graphs do not apply: the
