@@ -248,3 +248,22 @@ def test_prescribed_coordinates_follow_their_law(device):
     th = 0.5 * np.sin(3.0 * 0.37)
     np.testing.assert_allclose(state.pose.numpy()[0, 0, :3, 3], [np.cos(th), np.sin(th), 0.0], atol=1e-12)
     np.testing.assert_allclose(state.v.numpy()[0, 5], 1.5 * np.cos(3.0 * 0.37), rtol=1e-12)
+
+
+def test_two_link_cli_runs_rr_on_joint_coordinates(device, tmp_path, capsys):
+    """`flexwarp two-link --model RR --coordinates joint` writes the same kind of npz as the nodal run, with the
+    same motion to integrator accuracy; a flexible model is refused in one line (exit 2)."""
+    from flexwarp.cli import EXIT_INPUT, EXIT_OK, main
+
+    tips = {}
+    for coords in ("nodal", "joint"):
+        out = tmp_path / f"{coords}.npz"
+        assert main(["two-link", "--model", "RR", "--dt", "0.01", "--t-end", "1", "--quiet", "--device", device,
+                     "--coordinates", coords, "--out", str(out)]) == EXIT_OK
+        tips[coords] = np.load(out)["tip"]
+    assert tips["joint"].shape == tips["nodal"].shape
+    assert np.abs(tips["joint"] - tips["nodal"]).max() < 1e-3
+    capsys.readouterr()
+    assert main(["two-link", "--model", "RF", "--quiet", "--device", device, "--coordinates", "joint"]) == EXIT_INPUT
+    err = capsys.readouterr().err.strip()
+    assert "beam element" in err and "\n" not in err

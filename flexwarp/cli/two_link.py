@@ -33,6 +33,9 @@ def add_arguments(p):
     one.add_argument("--dt", type=float, default=1e-2, help="time step h [s]")
     one.add_argument("--t-end", type=float, default=tl.DEFAULT_T_END, help="simulated time [s] (2 pi: the paper's)")
     one.add_argument("--inertia", choices=["lumped", "consistent"], default="lumped", help="beam inertia")
+    one.add_argument("--coordinates", choices=["nodal", "joint"], default="nodal",
+                     help="nodal SE(3) frames with joint multipliers, or joint coordinates (RR only; formulation "
+                          "Sec. 15)")
     one.add_argument("--batch", type=int, default=1, help="identical instances simulated together")
     one.add_argument("--out", help="output .npz: t (T,) [s], tip (B,T,3) [m], q (B,T,2) [rad], status (B,), "
                                    "newton_iters (T-1,) (default: not written)")
@@ -79,6 +82,8 @@ def _check(args):
         if given:
             raise InputError(f"{', '.join(given)} belong to one run; --study writes into --out-dir")
         steps = _steps(args.steps)
+        if getattr(args, "coordinates", "nodal") != "nodal":
+            raise InputError("--coordinates belongs to one run (the study runs every model on nodal coordinates)")
     else:
         if args.resume:
             raise InputError("--resume belongs to --study (one run is not checkpointed)")
@@ -107,7 +112,7 @@ def run(args) -> int:
         return EXIT_OK if all(r["status"] == "ok" for r in rows) else EXIT_FAILED
     res = two_link.run(args.model, args.elements, dt=args.dt, t_end=args.t_end, drive=args.drive,
                        rho_inf=args.rho_inf, batch=args.batch, device=args.device, inertia=args.inertia,
-                       progress=not args.quiet)
+                       progress=not args.quiet, coordinates=args.coordinates)
     if args.out:
         res.save(args.out)
     if args.plot:

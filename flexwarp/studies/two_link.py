@@ -20,6 +20,7 @@ from flexwarp.provenance import device_name, git_commit
 from flexwarp.scenes import TwoLinkSpec, tip_positions, two_link
 from flexwarp.solver import GeneralizedAlpha, SolverOptions
 from flexwarp.solver.options import solver_field
+from flexwarp.solver.rigid_tree import make_solver  # issue 16: joint coordinates
 
 # rho_inf = 0.5: every model of the grid converges at h = 1e-1 (see bench/RESULTS.md); 0.9 fails for FF there
 DEFAULT_RHO_INF = 0.5
@@ -101,11 +102,11 @@ class TwoLinkResult:
                 f"{self.inertia} inertia, batch {self.tip.shape[0]}")
 
 
-def _warm_up(builder, opts, batch, device) -> float:
+def _warm_up(builder, opts, batch, device, coordinates="nodal") -> float:
     """Compiles or loads the kernels on a throwaway copy, so that the timed run is steady state; returns seconds."""
     t0 = time.perf_counter()
     model, state = builder.finalize(batch=batch, device=device)
-    sim = GeneralizedAlpha(model, opts)
+    sim = GeneralizedAlpha(model, opts) if coordinates == "nodal" else make_solver(model, opts, coordinates)
     sim.initialize(state)
     sim.step(state)
     wp.synchronize()
@@ -128,9 +129,10 @@ def _check_run_input(dt, t_end, batch):
 
 
 def run(model="FF", elements=None, dt=1e-2, t_end=DEFAULT_T_END, drive="rest-to-rest", rho_inf=DEFAULT_RHO_INF,
-        batch=1, device="cpu", inertia="lumped", progress=False, max_iter=25) -> TwoLinkResult:
+        batch=1, device="cpu", inertia="lumped", progress=False, max_iter=25, coordinates="nodal") -> TwoLinkResult:
     """Simulates `batch` identical two-link arms and records tip and joint angles at every step. model: a label
-    (RR, RF, FR, FF, optionally with the element count, e.g. FF10); elements: per flexible link (None: the label's)."""
+    (RR, RF, FR, FF, optionally with the element count, e.g. FF10); elements: per flexible link (None: the label's);
+    coordinates: "nodal" (GeneralizedAlpha) or "joint" (RR only: flexwarp.solver.rigid_tree, formulation Sec. 15)."""
     from flexwarp.drive_law import drive_law
 
     _check_run_input(dt, t_end, batch)
@@ -139,9 +141,9 @@ def run(model="FF", elements=None, dt=1e-2, t_end=DEFAULT_T_END, drive="rest-to-
     builder, hd = two_link(spec)
     n_steps = int(round(t_end / dt))
     opts = SolverOptions(dt=dt, rho_inf=rho_inf, max_iter=max_iter)
-    warmup = _warm_up(builder, opts, batch, device)
+    warmup = _warm_up(builder, opts, batch, device, coordinates)
     model_, state = builder.finalize(batch=batch, device=device)
-    sim = GeneralizedAlpha(model_, opts)
+    sim = GeneralizedAlpha(model_, opts) if coordinates == "nodal" else make_solver(model_, opts, coordinates)
     tips = np.zeros((batch, n_steps + 1, 3))
     elbow = np.zeros((batch, n_steps + 1))
     iters = np.zeros(n_steps)
