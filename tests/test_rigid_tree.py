@@ -267,3 +267,54 @@ def test_two_link_cli_runs_rr_on_joint_coordinates(device, tmp_path, capsys):
     assert main(["two-link", "--model", "RF", "--quiet", "--device", device, "--coordinates", "joint"]) == EXIT_INPUT
     err = capsys.readouterr().err.strip()
     assert "beam element" in err and "\n" not in err
+
+
+def test_screw_joint_descends_at_the_closed_form_rate(device):
+    """A body on a vertical screw of pitch p under gravity: (m p^2 + J) qddot = -m g p, constant, so integrated
+    exactly; the pose turns by q and drops by p q."""
+    m, jz, p = 1.5, 0.02, 0.05
+    b = SceneBuilder(gravity=(0.0, 0.0, -G))
+    n = b.add_body(m, [0.03, 0.03, jz], position=(0.0, 0.0, 2.0))
+    b.add_joint("screw", None, n, position=(0.0, 0.0, 2.0), axis=(0, 0, 1), pitch=p)
+    model, state = b.finalize(batch=1, device=device)
+    sim = JointCoordinates(model, SolverOptions(dt=0.02))
+    sim.initialize(state)
+    for _ in range(25):
+        sim.step(state)
+    q = -0.5 * m * G * p / (m * p * p + jz) * 0.5**2
+    np.testing.assert_allclose(state.q.numpy()[0, 0], q, rtol=1e-11)
+    h = state.pose.numpy()[0, 0]
+    np.testing.assert_allclose(h[:3, 3], [0.0, 0.0, 2.0 + p * q], atol=1e-12)
+    np.testing.assert_allclose(h[:2, :2], [[np.cos(q), -np.sin(q)], [np.sin(q), np.cos(q)]], atol=1e-12)
+
+
+def test_rigid_joint_welds_the_links_into_one_compound_pendulum(device):
+    """Link 2 welded to link 1 by a rigid joint: the compound pendulum I_O theta'' = -g(theta, 0)_1 (the Lagrange
+    model above with q2 = 0), integrated by scipy; joint coordinates reach it at order two."""
+    m11 = lagrange(np.zeros(2), np.zeros(2))[0][0, 0]
+
+    def rhs(_, y):
+        return [y[1], -lagrange(np.array([y[0], 0.0]), np.zeros(2))[2][0] / m11]
+
+    ref = solve_ivp(rhs, (0, T_END), [Q0[0], 0.0], method="DOP853", rtol=1e-11, atol=1e-12).y[0, -1]
+    errs = []
+    for h in (0.01, 0.005):
+        b = SceneBuilder(gravity=(0.0, -G, 0.0))
+        n1 = b.add_body(M1, [1e-3, J1, J1], position=(L1 / 2, 0, 0))
+        n2 = b.add_body(M2, [1e-3, J2, J2], position=(L1 + L2 / 2, 0, 0))
+        b.add_joint("revolute", None, n1, position=(0, 0, 0), axis=(0, 0, 1), q_init=0.0)
+        b.add_joint("rigid", n1, n2, position=(L1, 0, 0))
+        model, state = b.finalize(batch=1, device=device)
+        state.q.assign(np.array([[Q0[0]]]))
+        sim = JointCoordinates(model, SolverOptions(dt=h))
+        sim.initialize(state)
+        for _ in range(int(round(T_END / h))):
+            sim.step(state)
+        errs.append(abs(state.q.numpy()[0, 0] - ref))
+        # the welded body keeps its place on link 1
+        h1, h2 = state.pose.numpy()[0]
+        weld = np.eye(4)
+        weld[0, 3] = (L1 + L2) / 2
+        np.testing.assert_allclose(np.linalg.inv(h1) @ h2, weld, atol=1e-12)
+    assert errs[1] < 1e-4 and errs[0] / errs[1] > 3.5, errs
+
