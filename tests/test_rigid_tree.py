@@ -11,8 +11,7 @@ from flexwarp.builder import Drive, SceneBuilder
 from flexwarp.errors import InputError
 from flexwarp.kernels.codes import Status
 from flexwarp.scenes import two_link
-from flexwarp.scenes.two_link_arm import tip_positions
-from flexwarp.solver import GeneralizedAlpha, SolverOptions
+from flexwarp.solver import SolverOptions
 from flexwarp.solver.rigid_tree import JointCoordinates, make_solver
 
 G = 9.81
@@ -124,31 +123,39 @@ def test_tangents_against_finite_differences(device, rng):
             np.testing.assert_allclose(jac[:, :, c], (rp - rm) / (2 * eps), rtol=1e-5, atol=1e-6)
 
 
-def _nodal_run(h, device, t_end):
-    b, hd = two_link(model="RR")
-    model, state = b.finalize(batch=1, device=device)
-    sim = GeneralizedAlpha(model, SolverOptions(dt=h))
+def _tip_after(scene, coordinates, h, device, t_end):
+    model, state, tip_node, tip_offset = scene(device)
+    sim = make_solver(model, SolverOptions(dt=h), coordinates=coordinates)
     sim.initialize(state)
     for _ in range(int(round(t_end / h))):
         sim.step(state)
-    return tip_positions(state, hd)[0], state.q.numpy()[0]
+    assert state.status.numpy()[0] == Status.OK
+    np.testing.assert_allclose(state.time.numpy()[0], t_end, rtol=1e-12)
+    pose = state.pose.numpy()[0, tip_node]
+    return pose[:3, 3] + pose[:3, :3] @ tip_offset, state.q.numpy()[0].copy()
 
 
-def test_driven_two_link_agrees_with_the_nodal_formulation(device):
-    """The RR arm (joint 1 rest-to-rest, joint 2 passive): joint and nodal coordinates approach one motion, their
-    difference shrinking at order two (both are second-order integrators of the same equations)."""
-    t_end, diffs = 1.0, []
-    for h in (0.02, 0.01):
-        b, hd = two_link(model="RR")
-        model, state = b.finalize(batch=1, device=device)
-        sim = make_solver(model, SolverOptions(dt=h), coordinates="joint")
-        sim.initialize(state)
-        for _ in range(int(round(t_end / h))):
-            sim.step(state)
-        tip_n, q_n = _nodal_run(h, device, t_end)
-        np.testing.assert_allclose(state.time.numpy()[0], t_end, rtol=1e-12)
-        diffs.append(max(np.abs(tip_positions(state, hd)[0] - tip_n).max(), abs(state.q.numpy()[0, 0] - q_n[0])))
-    assert diffs[1] < 1e-3 and diffs[0] / diffs[1] > 3.0, diffs
+def _driven_rr(device):
+    b, hd = two_link(model="RR")
+    return (*b.finalize(batch=1, device=device), hd.tip_node, hd.tip_offset)
+
+
+def _free_pendulum(device):
+    model, state, _ = pendulum(q_init=(0.0, 0.0), device=device)  # released from the horizontal (nodal poses agree)
+    return model, state, 1, np.array([L2 / 2, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("scene", [_driven_rr, _free_pendulum], ids=["driven RR arm", "free pendulum, gravity"])
+def test_joint_and_nodal_coordinates_approach_one_motion(device, scene):
+    """The RR arm (joint 1 rest-to-rest, joint 2 passive) and the free double pendulum under gravity: joint and nodal
+    coordinates approach one motion, their difference shrinking at order two (both are second-order integrators of
+    the same equations)."""
+    diffs = []
+    for h in (0.01, 0.005):
+        tip_j, q_j = _tip_after(scene, "joint", h, device, 1.0)
+        tip_n, q_n = _tip_after(scene, "nodal", h, device, 1.0)
+        diffs.append(max(np.abs(tip_j - tip_n).max(), np.abs(q_j - q_n).max()))
+    assert diffs[1] < 1e-2 and diffs[0] / diffs[1] > 3.0, diffs
 
 
 def test_energy_of_the_free_pendulum_at_rho_one(device):
