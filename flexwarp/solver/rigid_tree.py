@@ -127,8 +127,7 @@ class JointCoordinates:
         self._launches = {}
 
     def _launch(self, state: State, init: bool):
-        key = (id(state), init)
-        cmd = self._launches.get(key)
+        cmd = self._launches.get(init)  # the recorded launch of the last State stepped (one per kind)
         if cmd is None or cmd[0] is not state:
             m, o, f = self.model, self.options, wp.float64
             h = 0.0 if init else o.dt
@@ -140,7 +139,7 @@ class JointCoordinates:
                 outputs=[self.scratch, state.pose, state.q, state.v, state.vdot, state.a, state.time, state.status,
                          state.frozen, state.fail_time, state.newton_iters],
                 device=m.device, record_cmd=True))
-            self._launches[key] = cmd
+            self._launches[init] = cmd
         cmd[1].launch()
 
     def initialize(self, state: State):
