@@ -39,6 +39,7 @@ OUT_DIR = os.path.join(HERE, "out")
 # on the rigid pendulum only.
 FLEXWARP_VARIANTS = {
     "default": {},
+    "dense": {"linear_solver": "dense"},
     "joint": {"coordinates": "joint"},
 }
 
@@ -65,8 +66,10 @@ class Bench:
         self.skips.append(f"- {line}")
 
     def row(self, case, peer, settings, dt, batch, step_s, warm, err, note):
-        rate, us = ("-", "-") if not step_s > 0 else (f"{batch / step_s:.4g}", f"{step_s * 1e6:.1f}")
-        line = f"| {case} | {peer} | {settings} | {dt:g} | {batch} | {rate} | {us} | {warm:.2f} | {err} | {note} |"
+        rate, sim, us = ("-", "-", "-") if not step_s > 0 else (
+            f"{batch / step_s:.4g}", f"{batch * dt / step_s:.4g}", f"{step_s * 1e6:.1f}")
+        line = (f"| {case} | {peer} | {settings} | {dt:g} | {batch} | {rate} | {sim} | {us} | {warm:.2f} | {err} | "
+                f"{note} |")
         print(line, flush=True)
         self.rows.append(line)
 
@@ -82,7 +85,12 @@ class Bench:
             return None
 
 
+ABSENT = set()  # --without: peers treated as not installed
+
+
 def have(module):
+    if module in ABSENT:
+        return False
     try:
         return importlib.util.find_spec(module) is not None
     except (ImportError, ValueError):
@@ -185,9 +193,11 @@ def header(a, devname, load):
             f"batches {a.batches}; pendulum: h {a.pendulum_dt}, t_end {a.t_end:g} s, error |tip - ODE| [m] at "
             f"t_end (scipy DOP853, rtol 1e-12); tube: t_end {a.rod_t_end:g} s, {a.steps} timed steps per rate, error "
             f"max |z_tip - z_ref| / static deflection over (0, t_end] from a batch-1 run on this device; "
-            f"warm-up = build + compile/load + capture + first steps; 1-min load at start {load:.2f}.\n\n"
-            "| case | peer | settings | h [s] | batch | world-steps/s | us/step | warm-up [s] | tip error | note |\n"
-            "|---|---|---|---|---|---|---|---|---|---|\n")
+            f"warm-up = build + compile/load + capture + first steps; simulated s/s = batch h / (wall per step), "
+            f"the cost to compare between rows of similar error; 1-min load at start {load:.2f}.\n\n"
+            "| case | peer | settings | h [s] | batch | world-steps/s | simulated s/s (all worlds) | us/step | "
+            "warm-up [s] | tip error | note |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|\n")
 
 
 def parse_args(argv):
@@ -207,6 +217,8 @@ def parse_args(argv):
     p.add_argument("--time-budget", type=float, default=200.0, help="start no new row after this many s")
     p.add_argument("--out", default=OUT_DIR, help="folder of the table peers_<device>.md (default bench/out)")
     p.add_argument("--verbose", action="store_true", help="print the traceback of a failing peer")
+    p.add_argument("--without", default="", help="comma-separated peer modules to treat as absent (newton, mujoco, "
+                   "mujoco_warp): the skip path where they are installed")
     a = p.parse_args(argv)
     gpu = a.device.startswith("cuda")
     a.batches = [int(b) for b in (a.batches or ("4" if a.quick else "1024,16384,65536" if gpu else "64,1024"))
@@ -225,6 +237,7 @@ def parse_args(argv):
 
 def main(argv=None):
     a = parse_args(argv)
+    ABSENT.update(m for m in a.without.split(",") if m)
     import warp as wp
 
     import flexwarp  # noqa: F401  (sets the Warp log level)
@@ -248,4 +261,10 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from flexwarp.errors import InputError
+
+    try:
+        sys.exit(main())
+    except InputError as e:
+        print(f"peers_gpu: {e}", file=sys.stderr)
+        sys.exit(2)
