@@ -54,9 +54,15 @@ class Bench:
 
     def __init__(self, a):
         self.a, self.rows, self.skips, self.start = a, [], [], time.perf_counter()
+        self.deadline = self.start + a.time_budget
+
+    def start_case(self, remaining_cases):
+        """Each case gets an equal share of what is left of --time-budget."""
+        now = time.perf_counter()
+        self.deadline = now + (self.start + self.a.time_budget - now) / remaining_cases
 
     def over_budget(self, what):
-        if time.perf_counter() - self.start > self.a.time_budget:
+        if time.perf_counter() > self.deadline:
             self.skip(f"{what}: skipped (time budget {self.a.time_budget:g} s spent)")
             return True
         return False
@@ -147,12 +153,12 @@ def rod_case(a, bench):
     if bench.over_budget("rod reference"):
         return
     ne, h = ROD_REFERENCE
-    ref_t, ref_z = rod.flexwarp_trajectory("cpu", ne, h, t_end)
+    ref_t, ref_z = rod.flexwarp_trajectory(dev, ne, h, t_end)  # float64: equal to the CPU's to 1e-9
     w0 = rod.static_tip()
     eb = rod.max_error(ref_t, rod.euler_bernoulli_tip(ref_t), ref_t, ref_z) / w0
-    print(f"rod reference: flexwarp {ne} el., h {h:g}, CPU; tip z at {t_end:g} s {ref_z[-1] * 1e3:.4f} mm; linear "
+    print(f"rod reference: flexwarp {ne} el., h {h:g}, {dev}; tip z at {t_end:g} s {ref_z[-1] * 1e3:.4f} mm; linear "
           f"static {w0 * 1e3:.4f} mm; Euler-Bernoulli modal solution vs reference: {eb:.2e} of static", flush=True)
-    bench.rod_note = (f"reference: flexwarp {ne} el. at h {h:g} s (CPU); z_ref({t_end:g} s) = {ref_z[-1] * 1e3:.4f} "
+    bench.rod_note = (f"reference: flexwarp {ne} el. at h {h:g} s ({dev}); z_ref({t_end:g} s) = {ref_z[-1] * 1e3:.4f} "
                       f"mm; linear static deflection {w0 * 1e3:.4f} mm; Euler-Bernoulli modal solution (8 modes, "
                       f"no shear or rotary inertia) differs from the reference by {eb:.2e} of it")
     jobs = [("flexwarp", f"{ne_} el., gen-alpha rho_inf 0.5, float64", h_,
@@ -193,7 +199,8 @@ def header(a, devname, load):
             f"batches {a.batches}; pendulum: h {a.pendulum_dt}, t_end {a.t_end:g} s, error |tip - ODE| [m] at "
             f"t_end (scipy DOP853, rtol 1e-12); tube: t_end {a.rod_t_end:g} s, {a.steps} timed steps per rate, error "
             f"max |z_tip - z_ref| / static deflection over (0, t_end] from a batch-1 run on this device; "
-            f"warm-up = build + compile/load + capture + first steps; simulated s/s = batch h / (wall per step), "
+            f"warm-up = build (a Newton model: first use of its batch only) + compile/load + capture + first steps; "
+            f"simulated s/s = batch h / (wall per step), "
             f"the cost to compare between rows of similar error; 1-min load at start {load:.2f}.\n\n"
             "| case | peer | settings | h [s] | batch | world-steps/s | simulated s/s (all worlds) | us/step | "
             "warm-up [s] | tip error | note |\n"
@@ -214,7 +221,8 @@ def parse_args(argv):
                    " (the HOOK: FLEXWARP_VARIANTS in this file)")
     p.add_argument("--rod-jobs", type=int, default=100, help="run only the first N tube configurations")
     p.add_argument("--quick", action="store_true", help="small and short: a smoke run of every case in seconds")
-    p.add_argument("--time-budget", type=float, default=200.0, help="start no new row after this many s")
+    p.add_argument("--time-budget", type=float, default=200.0, help="start no new row after this many s (each "
+                   "case gets an equal share of what is left)")
     p.add_argument("--out", default=OUT_DIR, help="folder of the table peers_<device>.md (default bench/out)")
     p.add_argument("--verbose", action="store_true", help="print the traceback of a failing peer")
     p.add_argument("--without", default="", help="comma-separated peer modules to treat as absent (newton, mujoco, "
@@ -251,7 +259,9 @@ def main(argv=None):
     print(head, end="", flush=True)
     bench = Bench(a)
     bench.rod_note = ""
-    for case in a.cases.split(","):
+    cases = a.cases.split(",")
+    for i, case in enumerate(cases):
+        bench.start_case(len(cases) - i)
         {"pendulum": pendulum_case, "tube": rod_case}[case](a, bench)
     tail = (f"\n{bench.rod_note}\n" if bench.rod_note else "") + "\n".join(bench.skips)
     tail += f"\n\n1-min load at end {os.getloadavg()[0]:.2f}; wall {time.perf_counter() - bench.start:.0f} s\n"

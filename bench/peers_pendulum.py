@@ -124,6 +124,17 @@ def newton_model(newton, wp, batch, device):
     return builder.finalize(device=device), L
 
 
+_MODELS = {}  # (batch, device) -> model, shared by the solvers and steps (they read it; each run has new states)
+
+
+def cached_newton_model(newton, wp, batch, device):
+    key = (batch, str(device))
+    if key not in _MODELS:
+
+        _MODELS[key] = newton_model(newton, wp, batch, device)
+    return _MODELS[key]
+
+
 def run_newton(solver_name, device, batch, dt, n_steps, graph_steps=10):
     """Newton 1.8 with SolverFeatherstone (angular damping 0) or SolverXPBD (defaults); no contacts. CUDA graphs of
     graph_steps steps on a CUDA device. Returns what run_flexwarp returns."""
@@ -132,7 +143,7 @@ def run_newton(solver_name, device, batch, dt, n_steps, graph_steps=10):
 
     t0 = time.perf_counter()
     with wp.ScopedDevice(device):
-        model, L = newton_model(newton, wp, batch, device)
+        model, L = cached_newton_model(newton, wp, batch, device)
         if solver_name == "featherstone":
             solver = newton.solvers.SolverFeatherstone(model, angular_damping=0.0)
         else:

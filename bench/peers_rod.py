@@ -5,7 +5,7 @@ Tube: L = 1.5 m along +x, d 30/27 mm, aluminium 6061 (E 68.9 GPa, nu 0.33, rho 2
 two-link links), clamped at x = 0, gravity (0, 0, -9.81) switched on at t = 0 with the tube straight and at rest:
 the tip oscillates about the static deflection (2.392 mm with shear) at the first bending frequency (12.68 Hz).
 Measured: max over the steps in (0, t_end] of |z_tip(t) - z_ref(t)|, relative to the static deflection, where
-z_ref is flexwarp at 32 elements and h = 1e-4 (the converged reference); the Euler-Bernoulli modal solution (linear
+z_ref is flexwarp at 32 elements and h = 1e-4 on the same device (the converged reference); the Euler-Bernoulli modal solution (linear
 beam, no shear or rotary inertia) is printed beside it as an independent check of that reference.
 
 Newton's rod gets the tube's rigidities directly (stretch EA, shear kGA, bend EI, twist GJ: Newton derives the
@@ -143,6 +143,18 @@ def newton_rod_model(newton, wp, segments, batch, device):
     return builder.finalize(device=device), len(bodies), ls
 
 
+_MODELS = {}  # (segments, batch, device) -> built model: the build (replicate, colour, finalize) takes ~0.3 ms per
+# world, so each is built once and shared by the iteration/step variants (SolverVBD reads the model, new states each)
+
+
+def cached_rod_model(newton, wp, segments, batch, device):
+    key = (segments, batch, str(device))
+    if key not in _MODELS:
+
+        _MODELS[key] = newton_rod_model(newton, wp, segments, batch, device)
+    return _MODELS[key]
+
+
 class NewtonRod:
     """Newton's rod of `segments` free segments (+ the clamp) in `batch` worlds, SolverVBD with `iterations`."""
 
@@ -152,7 +164,7 @@ class NewtonRod:
 
         self.wp, self.device, self.batch = wp, device, batch
         with wp.ScopedDevice(device):
-            self.model, self.nb, self.ls = newton_rod_model(newton, wp, segments, batch, device)
+            self.model, self.nb, self.ls = cached_rod_model(newton, wp, segments, batch, device)
             self.solver = newton.solvers.SolverVBD(self.model, iterations=iterations)
             self.states = [self.model.state(), self.model.state()]
             self.control = self.model.control()
