@@ -46,7 +46,7 @@ FLEXWARP_VARIANTS = {
 # (elements, dt) of flexwarp's tube and (segments, VBD iterations, dt) of Newton's rod
 FLEXWARP_RODS = [(10, 1e-3), (5, 1e-3), (10, 1e-2)]
 NEWTON_RODS = [(10, 10, 1e-3), (10, 10, 1e-4), (10, 50, 1e-3)]
-ROD_REFERENCE = (32, 1e-4)  # flexwarp elements, dt: the converged reference
+ROD_REFERENCE = (64, 1e-4)  # flexwarp elements, dt: the converged reference (32 el. is 0.5 % of static off at 0.25 s)
 
 
 class Bench:

@@ -5,8 +5,11 @@ Tube: L = 1.5 m along +x, d 30/27 mm, aluminium 6061 (E 68.9 GPa, nu 0.33, rho 2
 two-link links), clamped at x = 0, gravity (0, 0, -9.81) switched on at t = 0 with the tube straight and at rest:
 the tip oscillates about the static deflection (2.392 mm with shear) at the first bending frequency (12.68 Hz).
 Measured: max over the steps in (0, t_end] of |z_tip(t) - z_ref(t)|, relative to the static deflection, where
-z_ref is flexwarp at 32 elements and h = 1e-4 on the same device (the converged reference); the Euler-Bernoulli modal solution (linear
-beam, no shear or rotary inertia) is printed beside it as an independent check of that reference.
+z_ref is flexwarp at 64 elements and h = 1e-4 on the same device (the converged reference: 32 elements differ from
+it by about 0.5 % of the static deflection at 0.25 s, h = 5e-5 changes nothing); the Euler-Bernoulli modal
+solution (linear beam, no shear or rotary inertia) is printed beside it as an independent check: it drifts from the
+reference by ~2.5 % of the static deflection over 0.25 s, the phase of the ~0.1 % lower first frequency that shear
+and rotary inertia give (Exudyn's GE beam: 12.665 Hz at N = 20 against Euler-Bernoulli's 12.677 Hz, peers.md).
 
 Newton's rod gets the tube's rigidities directly (stretch EA, shear kGA, bend EI, twist GJ: Newton derives the
 joint stiffness R / L_dual), the tube's segment mass rho A L_s and inertia (rho I L_s + m L_s^2 / 12 transverse,
