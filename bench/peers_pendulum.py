@@ -185,17 +185,19 @@ def run_newton(solver_name, device, batch, dt, n_steps, graph_steps=10):
         advance(n_steps - done)
         wp.synchronize_device(device)
         q = states[0].body_q.numpy().reshape(batch, 2, 7).astype(np.float64)
-    tip = np.array([_transform_point(row[1], (L / 2, 0.0, 0.0)) for row in q])
+    tip = _transform_point(q[:, 1], (L / 2, 0.0, 0.0))
     return dict(warm=warm, step_s=steady, tip=tip, note=f"float32, graph {graph_steps if graph else 0} steps")
 
 
 def _transform_point(xform7, p):
-    """Warp transform (px, py, pz, qx, qy, qz, qw) applied to p."""
-    x, y, z, w = xform7[3:7]
-    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-    return xform7[:3] + r @ np.asarray(p)
+    """Warp transforms (..., 7) = (px, py, pz, qx, qy, qz, qw) applied to the point p: (..., 3)."""
+    xform7 = np.asarray(xform7, dtype=np.float64)
+    x, y, z, w = (xform7[..., i] for i in range(3, 7))
+    px, py, pz = p
+    return xform7[..., :3] + np.stack([
+        (1 - 2 * (y * y + z * z)) * px + 2 * (x * y - z * w) * py + 2 * (x * z + y * w) * pz,
+        2 * (x * y + z * w) * px + (1 - 2 * (x * x + z * z)) * py + 2 * (y * z - x * w) * pz,
+        2 * (x * z - y * w) * px + 2 * (y * z + x * w) * py + (1 - 2 * (x * x + y * y)) * pz], axis=-1)
 
 
 # ---------------------------------------------------------------------------------------------------------------

@@ -1,5 +1,5 @@
-"""Case 2 of bench/peers_gpu.py: the clamped aluminium tube (peers.md Sec. 3.1) in flexwarp and in Newton 1.8's
-rod (newton.Rod + ModelBuilder.add_rod: capsule bodies joined by rod joints, stepped by SolverVBD).
+"""Case 2 of bench/peers_gpu.py: the clamped aluminium tube (design/peers.md, table 3.1) in flexwarp and in the rod
+of Newton 1.8 (newton.Rod + ModelBuilder.add_rod: capsule bodies joined by rod joints, stepped by SolverVBD).
 
 Tube: L = 1.5 m along +x, d 30/27 mm, aluminium 6061 (E 68.9 GPa, nu 0.33, rho 2700; the data of flexwarp's
 two-link links), clamped at x = 0, gravity (0, 0, -9.81) switched on at t = 0 with the tube straight and at rest:
@@ -184,7 +184,7 @@ class NewtonRod:
         from peers_pendulum import _transform_point
 
         q = self.states[0].body_q.numpy().reshape(self.batch, self.nb, 7).astype(np.float64)
-        return np.array([_transform_point(row[-1], (0.0, 0.0, self.ls / 2)) for row in q])
+        return _transform_point(q[:, -1], (0.0, 0.0, self.ls / 2))
 
 
 def newton_trajectory(device, segments, iterations, dt, t_end):
