@@ -256,3 +256,197 @@ def structured_solve(
             x = x - gmat[ni, zb, b] * sol_out[b, c0 + zb]
         for c in range(6):
             sol_out[b, 6 * ni + c] = x[c]
+
+
+# ---- issue 16: variants of the structured solve (register-resident 6x6 inverses; selected by
+# SolverOptions.linear_solver, the default "structured" above stays as it was) ----
+PIVOT_RATIO = wp.constant(wp.float64(0.1))  # inverse6_nopivot: a pivot below 0.1 x its column's largest entry
+
+
+@wp.func
+def _swap_rows(a: mat66d, k: int, i: int):
+    for j in range(6):
+        t = a[k, j]
+        a[k, j] = a[i, j]
+        a[i, j] = t
+    return a
+
+
+@wp.func
+def inverse6_swap(m: mat66d):
+    """inverse6 with the partial pivot brought up by conditional exchanges of rows k and i as the column is
+    scanned: the same pivot (the first largest |a_ik|) and the same operations on every row as inverse6, but
+    every index is a compile-time constant once the loops are unrolled, so that both matrices can stay in
+    registers on a GPU (a swap with a runtime row index forces them into local memory); returns (inverse, ok)."""
+    a = m
+    inv = wp.identity(n=6, dtype=wp.float64)
+    ok = int(1)
+    for k in range(6):
+        for i in range(6):
+            if i > k:
+                if wp.abs(a[i, k]) > wp.abs(a[k, k]):
+                    a = _swap_rows(a, k, i)
+                    inv = _swap_rows(inv, k, i)
+        best = wp.abs(a[k, k])
+        if not (best > wp.float64(0.0)) or not wp.isfinite(best):
+            ok = 0
+        else:
+            piv = wp.float64(1.0) / a[k, k]
+            for j in range(6):
+                a[k, j] = a[k, j] * piv
+                inv[k, j] = inv[k, j] * piv
+            for i in range(6):
+                if i != k:
+                    f = a[i, k]
+                    if f != wp.float64(0.0):
+                        for j in range(6):
+                            a[i, j] = a[i, j] - f * a[k, j]
+                            inv[i, j] = inv[i, j] - f * inv[k, j]
+    return inv, ok
+
+
+@wp.func
+def inverse6_nopivot(m: mat66d):
+    """Gauss-Jordan inverse without row exchanges, unrolled (compile-time indices; the columns of the
+    eliminated part are not carried); where a pivot is not finite or below PIVOT_RATIO times the largest entry
+    left in its column (threshold pivoting), falls back to inverse6_swap (which also reports a singular block);
+    returns (inverse, ok)."""
+    a = m
+    good = int(1)
+    for k in range(6):
+        best = wp.abs(a[k, k])
+        big = best
+        for i in range(6):
+            if i > k:
+                big = wp.max(big, wp.abs(a[i, k]))
+        if not (best > PIVOT_RATIO * big) or not wp.isfinite(big):
+            good = 0
+        else:
+            # in place: column k of a becomes column k of the inverse (a[k, k] = 1 / pivot, a[i, k] = -f / pivot)
+            piv = wp.float64(1.0) / a[k, k]
+            for j in range(6):
+                if j != k:
+                    a[k, j] = a[k, j] * piv
+            for i in range(6):
+                if i != k:
+                    f = a[i, k]
+                    for j in range(6):
+                        if j != k:
+                            a[i, j] = a[i, j] - f * a[k, j]
+                    a[i, k] = -f * piv
+            a[k, k] = piv
+    if good == 0:
+        return inverse6_swap(m)
+    return a, int(1)
+
+
+@wp.func
+def eliminate_node(
+    ainv: mat66d, i: int, p: int, ip: int, pi: int, ncol: int, elim_cols: wp.array2d(dtype=int), c0: int, b: int,
+    diag_io: wp.array2d(dtype=mat66d), offd_in: wp.array2d(dtype=mat66d), cpl_col_io: wp.array3d(dtype=vec6d),
+    cpl_row_io: wp.array3d(dtype=vec6d), border_io: wp.array3d(dtype=wp.float64), lmat: wp.array2d(dtype=mat66d),
+    gvec: wp.array2d(dtype=vec6d), gmat: wp.array3d(dtype=vec6d), sol_out: wp.array2d(dtype=wp.float64),
+):
+    """One node of structured_solve's elimination with A_ii^-1 given (same algebra, module docstring); the
+    update of A_pp is done column by column so that A_pi, L_i and A_pp are never all live as 6x6 temporaries."""
+    g = ainv * gvec[i, b]
+    gvec[i, b] = g
+    for zi in range(ncol):
+        z = elim_cols[i, zi]
+        gmat[i, z, b] = ainv * cpl_col_io[i, z, b]
+    if p >= 0:
+        li = ainv * offd_in[ip, b]
+        lmat[i, b] = li
+        a_pi = offd_in[pi, b]
+        dp = diag_io[p, b]
+        diag_io[p, b] = dp - a_pi * li
+        gvec[p, b] = gvec[p, b] - a_pi * g
+        for zi in range(ncol):
+            z = elim_cols[i, zi]
+            cpl_col_io[p, z, b] = cpl_col_io[p, z, b] - a_pi * gmat[i, z, b]
+            cpl_row_io[p, z, b] = cpl_row_io[p, z, b] - wp.transpose(li) * cpl_row_io[i, z, b]
+    for zi1 in range(ncol):
+        z1 = elim_cols[i, zi1]
+        crow = cpl_row_io[i, z1, b]
+        sol_out[b, c0 + z1] = sol_out[b, c0 + z1] - wp.dot(crow, g)
+        for zi2 in range(ncol):
+            z2 = elim_cols[i, zi2]
+            border_io[z1, z2, b] = border_io[z1, z2, b] - wp.dot(crow, gmat[i, z2, b])
+
+
+@wp.func
+def back_substitute(
+    elim_order: wp.array(dtype=int), elim_parent: wp.array(dtype=int), elim_ncols: wp.array(dtype=int),
+    elim_cols: wp.array2d(dtype=int), n_node: int, c0: int, b: int, lmat: wp.array2d(dtype=mat66d),
+    gvec: wp.array2d(dtype=vec6d), gmat: wp.array3d(dtype=vec6d), sol_out: wp.array2d(dtype=wp.float64),
+):
+    """x_i = g_i - L_i x_p - G_i z in reverse elimination order (structured_solve's last loop)."""
+    for kk in range(n_node):
+        ni = elim_order[n_node - 1 - kk]
+        np_ = elim_parent[ni]
+        x = gvec[ni, b]
+        if np_ >= 0:
+            x = x - lmat[ni, b] * read6(sol_out, b, 6 * np_)
+        for zk in range(elim_ncols[ni]):
+            zb = elim_cols[ni, zk]
+            x = x - gmat[ni, zb, b] * sol_out[b, c0 + zb]
+        for c in range(6):
+            sol_out[b, 6 * ni + c] = x[c]
+
+
+def make_structured_solve(inverse, name: str, **kernel_options):
+    """structured_solve with the 6x6 inverse `inverse` (a wp.func returning (inverse, ok)); kernel_options go to
+    wp.kernel (launch_bounds, enable_cuda_smem_spilling). Same parameters as structured_solve."""
+
+    def kernel(
+        # Model (elimination plan, host-computed once):
+        elim_order: wp.array(dtype=int), elim_parent: wp.array(dtype=int), elim_ip: wp.array(dtype=int),
+        elim_pi: wp.array(dtype=int), elim_ncols: wp.array(dtype=int), elim_cols: wp.array2d(dtype=int),
+        n_node: int, nz: int,
+        # Data in:
+        active_in: wp.array(dtype=int), resid_in: wp.array2d(dtype=wp.float64),
+        # Data in/out (destroyed):
+        diag_io: wp.array2d(dtype=mat66d), offd_in: wp.array2d(dtype=mat66d), cpl_col_io: wp.array3d(dtype=vec6d),
+        cpl_row_io: wp.array3d(dtype=vec6d), border_io: wp.array3d(dtype=wp.float64),
+        # Scratch:
+        lmat: wp.array2d(dtype=mat66d), gvec: wp.array2d(dtype=vec6d), gmat: wp.array3d(dtype=vec6d),
+        # Data out:
+        sol_out: wp.array2d(dtype=wp.float64), status_out: wp.array(dtype=int),
+    ):
+        b = wp.tid()
+        if active_in[b] == 0:
+            return
+        c0 = 6 * n_node
+        for z in range(nz):
+            sol_out[b, c0 + z] = -resid_in[b, c0 + z]
+        for n0 in range(n_node):
+            gvec[n0, b] = -read6(resid_in, b, 6 * n0)
+        for k in range(n_node):
+            i = elim_order[k]
+            ainv, ok = inverse(diag_io[i, b])
+            if ok == 0:
+                status_out[b] = wp.static(Status.SINGULAR.value)
+                return
+            eliminate_node(ainv, i, elim_parent[i], elim_ip[i], elim_pi[i], elim_ncols[i], elim_cols, c0, b, diag_io,
+                           offd_in, cpl_col_io, cpl_row_io, border_io, lmat, gvec, gmat, sol_out)
+        if nz > 0:
+            if lu_solve(border_io, sol_out, b, nz, c0) == 0:
+                status_out[b] = wp.static(Status.SINGULAR.value)
+                return
+        back_substitute(elim_order, elim_parent, elim_ncols, elim_cols, n_node, c0, b, lmat, gvec, gmat, sol_out)
+
+    return wp.kernel(kernel, name=name, enable_backward=False, **kernel_options)
+
+
+SMEM_BLOCK = 128  # threads per block of the shared-memory-spilling variant (its launch bound)
+STRUCTURED_VARIANTS = {
+    "structured_pivot": (make_structured_solve(inverse6, "structured_solve_pivot"), 256),
+    "structured_swap": (make_structured_solve(inverse6_swap, "structured_solve_swap"), 256),
+    "structured_nopivot": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot"), 256),
+    # at most 128 registers (4 blocks of 128 threads per SM: 4x the occupancy), spills to shared memory
+    "structured_nopivot_lb": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot_lb",
+                                                    launch_bounds=(SMEM_BLOCK, 4), enable_cuda_smem_spilling=True),
+                              SMEM_BLOCK),
+}
+"""linear_solver name -> (kernel, threads per block): "structured_pivot" is the default's algebra split into
+functions (the reference of the split), the others change the 6x6 inverse (and the register budget)."""

@@ -92,7 +92,7 @@ def _prepare_structured(model: Model, ws: Workspace, method: str) -> str:
         return method
     plan = elimination_plan(model)
     if plan is None:
-        if method == "structured":
+        if method == "structured" or method in linear_solvers.STRUCTURED_VARIANTS:
             raise InputError("linear_solver 'structured' needs beam elements without cycles; use 'dense'")
         return "dense"
     dev = model.device
@@ -115,6 +115,15 @@ def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
             contact.limit_step(model, ws)
         return
     p = ws.plan
+    if method in linear_solvers.STRUCTURED_VARIANTS:  # issue 16: variants of the structured solve
+        kernel, block = linear_solvers.STRUCTURED_VARIANTS[method]
+        wp.launch(kernel, dim=model.batch, block_dim=block,
+                  inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], model.n_node, ws.nz,
+                          ws.active, ws.resid, ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border, ws.lmat, ws.gvec,
+                          ws.gmat], outputs=[ws.sol, ws.status], device=model.device)
+        if model.contact is not None:
+            contact.limit_step(model, ws)
+        return
     wp.launch(linear_solvers.structured_solve, dim=model.batch,
               inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], model.n_node, ws.nz, ws.active,
                       ws.resid,

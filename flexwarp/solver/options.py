@@ -8,6 +8,9 @@ import numpy as np
 
 from flexwarp.io.schema import REQUIRED, Field, check_fields
 
+# issue 16: structured-solve variants (kernels.linear_solvers.STRUCTURED_VARIANTS; the defaults are unchanged)
+STRUCTURED_VARIANTS = ("structured_pivot", "structured_swap", "structured_nopivot", "structured_nopivot_lb")
+
 
 def alpha_coefficients(rho_inf: float):
     """alpha_m = (2 rho - 1)/(rho + 1), alpha_f = rho/(rho + 1), gamma = 1/2 + alpha_f - alpha_m,
@@ -27,7 +30,7 @@ SOLVER_FIELDS = (
     Field("atol", "float", "m, rad", 1e-10, low=0.0, low_open=True, doc="absolute increment tolerance"),
     Field("rtol", "float", "-", 1e-8, low=0.0, doc="relative increment tolerance"),
     Field("scaled", "bool", "", True, doc="Bottasso scaling of the iteration matrix (Sec. 4.3)"),
-    Field("linear_solver", "choice", "", "auto", choices=("auto", "structured", "dense"),
+    Field("linear_solver", "choice", "", "auto", choices=("auto", "structured", "dense") + STRUCTURED_VARIANTS,
           doc="structured elimination (auto: unless beam elements form a cycle) or the dense LU reference"),
     Field("use_graphs", "bool", "", True, doc="replay the step from captured graphs after the first one"),
 )

@@ -1,0 +1,167 @@
+"""The variants of the structured Newton solve (kernels.linear_solvers.STRUCTURED_VARIANTS, issue 16) against the
+dense LU reference on assembled systems (FF10, RR, trees and loops with joints and a border, blocks that need a
+row exchange, singular blocks), their 6x6 inverses against NumPy, and whole two-link runs against the default."""
+import numpy as np
+import pytest
+import warp as wp
+from test_linear_solvers import loop_scene, random_system, tree_scene
+
+from flexwarp.kernels import linear_solvers as ls
+from flexwarp.kernels.codes import Status
+from flexwarp.kernels.lie import mat66d
+from flexwarp.scenes import tip_positions, two_link
+from flexwarp.solver import GeneralizedAlpha, SolverOptions, linear_solve
+from flexwarp.solver.newton_system import dense_matrix
+from flexwarp.solver.options import STRUCTURED_VARIANTS
+
+VARIANTS = ("structured",) + STRUCTURED_VARIANTS
+BITWISE = ("structured", "structured_pivot", "structured_swap")
+
+
+def test_every_variant_is_an_option_and_a_kernel():
+    assert set(STRUCTURED_VARIANTS) == set(ls.STRUCTURED_VARIANTS)
+    for name in VARIANTS:
+        SolverOptions(dt=1e-3, linear_solver=name)
+
+
+@wp.kernel
+def _invert(m: wp.array(dtype=mat66d), which: int, out: wp.array(dtype=mat66d), ok: wp.array(dtype=int)):
+    i = wp.tid()
+    if which == 0:
+        a, k = ls.inverse6(m[i])
+    elif which == 1:
+        a, k = ls.inverse6_swap(m[i])
+    else:
+        a, k = ls.inverse6_nopivot(m[i])
+    out[i] = a
+    ok[i] = k
+
+
+def _inverses(mats, device):
+    m = wp.array(mats, dtype=mat66d, device=device)
+    res = []
+    for which in range(3):
+        out = wp.zeros(len(mats), dtype=mat66d, device=device)
+        ok = wp.zeros(len(mats), dtype=int, device=device)
+        wp.launch(_invert, dim=len(mats), inputs=[m, which], outputs=[out, ok], device=device)
+        res.append((out.numpy(), ok.numpy()))
+    return res
+
+
+def test_inverses_against_numpy(rng, device):
+    """Random blocks, blocks whose rows are permuted (a zero leading pivot: the no-pivot form must fall back) and
+    blocks with a zero column (singular: every form says so)."""
+    good = rng.normal(size=(40, 6, 6)) + 3.0 * np.eye(6)
+    perm = good[:, rng.permutation(6), :]
+    perm[:, :, 0] = np.where(np.arange(6) == 3, 1.0, 0.0)  # column 0 non-zero in row 3 only
+    sing = good.copy()
+    sing[:, :, 2] = 0.0
+    mats = np.concatenate([good, perm, sing])
+    (ref, ok0), (swap, ok1), (nopiv, ok2) = _inverses(mats, device)
+    n = 80
+    want = np.linalg.inv(mats[:n])
+    for inv, ok in ((ref, ok0), (swap, ok1), (nopiv, ok2)):
+        assert (ok[:n] == 1).all() and (ok[n:] == 0).all()
+        err = np.abs(inv[:n] - want).max(axis=(1, 2)) / np.abs(want).max(axis=(1, 2))
+        assert err.max() < 1e-13
+    # the conditional row exchanges pick the same pivots and do the same operations per row: bitwise equal
+    np.testing.assert_array_equal(swap[:n], ref[:n])
+
+
+def _fresh_solve(model, ws, saved, method):
+    for arr, val in zip((ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border), saved):
+        arr.assign(val)
+    ws.status.zero_()
+    linear_solve(model, ws, method)
+    return ws.sol.numpy().copy(), ws.status.numpy().copy()
+
+
+def _dense_matrix(model, ws, blocks):
+    for arr, val in zip((ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border), blocks):
+        arr.assign(val)
+    return dense_matrix(model, ws).numpy().copy()
+
+
+def _saved(ws):
+    return [a.numpy().copy() for a in (ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border)]
+
+
+def _systems(rng, device):
+    yield "FF10", random_system(two_link(model="FF", elements=10)[0], rng, device, batch=2)
+    yield "RR", random_system(two_link(model="RR", elements=1)[0], rng, device, batch=2)
+    yield "tree", random_system(tree_scene(rng), rng, device)
+    yield "loop", random_system(loop_scene(rng), rng, device)
+
+
+def test_variants_match_dense_lu(rng, device):
+    """Every variant on FF10, RR, a tree with a body and three joint kinds, and a closed loop through joints
+    (border rows): equal to the dense LU as the default is (1e-9 relative: the systems' conditioning), with a
+    backward error near roundoff, and bitwise equal to the default where the operations are the same; and on
+    the same systems with one leaf's block row-permuted (no-pivot elimination must fall back, not fail)."""
+    for name, (model, ws) in _systems(rng, device):
+        saved = _saved(ws)
+        for permuted in (False, True):
+            blocks = [a.copy() for a in saved]
+            if permuted:
+                i = ws.plan["order"].numpy()[0] if ws.plan is not None else 0
+                blocks[0][i] = blocks[0][i][:, [5, 4, 3, 2, 1, 0], :]  # rows of the whole block row reversed
+                blocks[1][:] = 0.0  # keep the system consistent: the leaf's off-diagonal rows are dropped
+            mat = _dense_matrix(model, ws, blocks)
+            dense, st = _fresh_solve(model, ws, blocks, "dense")
+            assert (st == 0).all()
+            scale = np.abs(dense).max(axis=1, keepdims=True)
+            ref, _ = _fresh_solve(model, ws, blocks, "structured")
+            for method in VARIANTS:
+                sol, st = _fresh_solve(model, ws, blocks, method)
+                assert (st == 0).all(), (name, method)
+                # forward error against the dense LU: the default's own bound (conditioning, test_linear_solvers)
+                assert (np.abs(sol - dense) / scale).max() < 1e-9, (name, permuted, method)
+                if method in BITWISE:  # the default's operations in the same order
+                    np.testing.assert_array_equal(sol, ref, err_msg=f"{name} {method}")
+                # backward error |S x + r| / (|S| |x| + |r|) near roundoff (the default: 2e-13 on FF10)
+                r = ws.resid.numpy()
+                back = np.abs(np.einsum("bij,bj->bi", mat, sol) + r).max(axis=1)
+                size = np.abs(mat).max(axis=(1, 2)) * np.abs(sol).max(axis=1) + np.abs(r).max(axis=1)
+                assert (back / size).max() < 1e-12, (name, permuted, method, (back / size).max())
+
+
+@pytest.mark.parametrize("bad", ["zero_column", "nan"])
+def test_singular_block_is_reported(rng, device, bad):
+    model, ws = random_system(tree_scene(rng), rng, device)
+    linear_solve(model, ws, "structured")  # builds the plan
+    saved = _saved(ws)
+    blocks = [a.copy() for a in saved]
+    i = ws.plan["order"].numpy()[2]
+    if bad == "zero_column":
+        blocks[0][i, 1, :, 3] = 0.0  # instance 1
+        blocks[1][:, 1] = 0.0  # so that no update from a neighbour refills the column
+    else:
+        blocks[0][i, 1, 2, 2] = np.nan
+    for method in VARIANTS:
+        _, st = _fresh_solve(model, ws, blocks, method)
+        assert st[1] == Status.SINGULAR.value, (bad, method)
+        assert st[0] == 0 and st[2] == 0, (bad, method)
+
+
+def _run(method, device, steps=30):
+    b, hd = two_link(model="FF", elements=10)
+    model, state = b.finalize(batch=2, device=device)
+    sim = GeneralizedAlpha(model, SolverOptions(dt=1e-3, linear_solver=method))
+    sim.initialize(state)
+    for _ in range(steps):
+        sim.step(state)
+    assert (state.status.numpy() == 0).all()
+    q = np.concatenate([state.pose.numpy().reshape(2, -1), state.q.numpy(), state.v.numpy()], axis=1)
+    return tip_positions(state, hd), q, state.newton_iters.numpy().copy()
+
+
+def test_two_link_ff10_run_equals_default(device):
+    tip0, q0, it0 = _run("auto", device)
+    assert np.abs(tip0 - _run("auto", device, steps=1)[0]).max() > 1e-4  # the arm moved
+    for method in VARIANTS:
+        tip, q, it = _run(method, device)
+        np.testing.assert_allclose(tip, tip0, atol=1e-12, rtol=0, err_msg=method)
+        np.testing.assert_allclose(q, q0, atol=1e-12, rtol=0, err_msg=method)
+        np.testing.assert_array_equal(it, it0)
+        if method in BITWISE:
+            np.testing.assert_array_equal(tip, tip0, err_msg=method)
