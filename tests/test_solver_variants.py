@@ -6,6 +6,8 @@ import pytest
 import warp as wp
 from test_linear_solvers import loop_scene, random_system, tree_scene
 
+from flexwarp import se3np
+from flexwarp.kernels import lie
 from flexwarp.kernels import linear_solvers as ls
 from flexwarp.kernels.codes import Status
 from flexwarp.kernels.lie import mat66d
@@ -165,3 +167,76 @@ def test_two_link_ff10_run_equals_default(device):
         np.testing.assert_array_equal(it, it0)
         if method in BITWISE:
             np.testing.assert_array_equal(tip, tip0, err_msg=method)
+
+
+def _run_element(kernel, device, label="FF", elements=10, steps=30):
+    b, hd = two_link(model=label, elements=elements)
+    model, state = b.finalize(batch=2, device=device)
+    sim = GeneralizedAlpha(model, SolverOptions(dt=1e-3))
+    sim.ws.element_kernel = kernel
+    sim.initialize(state)
+    for _ in range(steps):
+        sim.step(state)
+    assert (state.status.numpy() == 0).all()
+    return tip_positions(state, hd), state.pose.numpy().copy(), state.newton_iters.numpy().copy()
+
+
+def test_element_kernel_columns_equals_default_blocks(rng, device):
+    """beam_elements_cols writes the same residual and blocks as beam_elements up to roundoff (random poses and
+    tangents, a rest-strain input on some elements so that its path is covered too)."""
+    from flexwarp.kernels import beam_element
+
+    b, _ = two_link(model="FF", elements=4)
+    model, state = b.finalize(batch=3, device=device)
+    ne, nn = model.n_elem, model.n_node
+    pose = np.array([[h @ se3np.exp(rng.normal(size=6) * 0.3) for h in b.node_pose] for _ in range(3)])
+    tan = np.eye(6) + 0.1 * rng.normal(size=(3, nn, 6, 6))
+    args = [wp.array(pose, dtype=wp.mat44d, device=device), wp.array(tan, dtype=mat66d, device=device)]
+    act = wp.ones(3, dtype=int, device=device)
+    rest_start = wp.array(np.arange(ne + 1) // 2, dtype=int, device=device)  # one input on every other element
+    rest_comp = wp.array(rng.integers(0, 6, size=ne), dtype=int, device=device)
+    rest_input = wp.array(np.arange(ne) % 2, dtype=int, device=device)
+    strain = wp.array(rng.normal(size=(3, 2)) * 0.05, dtype=wp.float64, device=device)
+    outs = {}
+    for name, kernel in (("default", beam_element.beam_elements), ("columns", beam_element.beam_elements_cols)):
+        out = [wp.zeros((2 * ne, 3), dtype=t, device=device) for t in (wp.types.vector(6, wp.float64), mat66d, mat66d)]
+        wp.launch(kernel, dim=(ne, 3), inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness,
+                                                rest_start, rest_input, rest_comp, 1, act, *args, strain,
+                                                state.load_factor, wp.float64(0.7), wp.float64(0.3)],
+                  outputs=out, device=device)
+        outs[name] = [o.numpy() for o in out]
+    for ref, got in zip(outs["default"], outs["columns"]):
+        assert np.abs(ref).max() > 0
+        np.testing.assert_allclose(got, ref, atol=1e-13 * np.abs(ref).max(), rtol=0)
+
+
+def test_element_kernel_columns_two_link_run(device):
+    tip0, pose0, it0 = _run_element("default", device)
+    tip, pose, it = _run_element("columns", device)
+    np.testing.assert_allclose(tip, tip0, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(pose, pose0, atol=1e-12, rtol=0)
+    np.testing.assert_array_equal(it, it0)
+
+
+@wp.kernel
+def _logs(r: wp.array(dtype=wp.mat33d), out: wp.array2d(dtype=wp.vec3d)):
+    i = wp.tid()
+    out[i, 0] = lie.so3_log(r[i])
+    out[i, 1] = lie.so3_log_static(r[i])
+
+
+def test_so3_log_static_equals_so3_log(rng, device):
+    """Every branch (small, moderate, large angles up to pi, each axis the largest): bitwise the same."""
+    axes = rng.normal(size=(60, 3))
+    axes[:3] = np.eye(3)
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    phi = np.concatenate([[np.pi, np.pi, np.pi], rng.uniform(1.5, np.pi, 27), rng.uniform(0, 1.5, 25),
+                          rng.uniform(0, 1e-4, 5)])
+    rots = np.array([se3np.exp(np.r_[0, 0, 0, a * p])[:3, :3] for a, p in zip(axes, phi)])
+    r = wp.array(rots, dtype=wp.mat33d, device=device)
+    out = wp.zeros((60, 2), dtype=wp.vec3d, device=device)
+    wp.launch(_logs, dim=60, inputs=[r], outputs=[out], device=device)
+    o = out.numpy()
+    np.testing.assert_array_equal(o[:, 1], o[:, 0])
+    np.testing.assert_allclose(np.abs(o[3:, 0] @ np.ones(3)), np.abs((axes * phi[:, None])[3:] @ np.ones(3)),
+                               atol=1e-9)

@@ -21,6 +21,9 @@ from flexwarp.model import Model, State
 from flexwarp.solver.elimination import elimination_plan
 from flexwarp.solver.workspace import Workspace, block_array, zero
 
+# issue 16: element-kernel variants, chosen by ws.element_kernel (absent: "default"; bench/gpu_round2.py sets it)
+ELEMENT_KERNELS = {"default": beam_element.beam_elements, "columns": beam_element.beam_elements_cols}
+
 
 def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, lam, res_scale, k_scale, m_scale,
              c_scale, time_offset=0.0, acc_level=0, fd_eps=2e-4):
@@ -34,7 +37,7 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
         zero(arr)
     g = wp.vec3d(*model.gravity)
     if model.n_elem:
-        wp.launch(beam_element.beam_elements, dim=(model.n_elem, b),
+        wp.launch(ELEMENT_KERNELS[getattr(ws, "element_kernel", "default")], dim=(model.n_elem, b),
                   inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, model.rest_start,
                           model.rest_input, model.rest_comp, int(model.n_strain_input > 0), ws.active, pose, tan,
                           state.strain_input, state.load_factor, f(res_scale), f(k_scale)],
