@@ -9,7 +9,7 @@ import warp as wp
 from flexwarp.kernels.block_jacobians import matvec_col
 from flexwarp.kernels.codes import Status
 from flexwarp.kernels.lie import mat66d, vec6d
-from flexwarp.kernels.linear_solvers import inverse6
+from flexwarp.kernels.linear_solvers import inverse6_swap
 
 wp.set_module_options({"enable_backward": False})
 
@@ -92,7 +92,7 @@ def structured_factor(
     for k in range(n_node):
         i = elim_order[k]
         p = elim_parent[i]
-        ainv, ok = inverse6(dg[i, b])
+        ainv, ok = inverse6_swap(dg[i, b])  # inverse6 at compile-time indices (the same pivots and values)
         if ok == 0:
             status_out[b] = wp.static(Status.SINGULAR.value)
             return
