@@ -27,17 +27,21 @@ from profile_step import profile
 import flexwarp  # noqa: F401  (sets the Warp log level)
 from flexwarp.errors import InputError
 from flexwarp.io.atomic import check_writable, write_text
+from flexwarp.kernels import linear_solvers
 from flexwarp.labels import parse_label
 from flexwarp.provenance import device_name, git_commit
 from flexwarp.scenes import tip_positions
 from flexwarp.solver import GeneralizedAlpha, SolverOptions
-from flexwarp.solver.options import STRUCTURED_VARIANTS
+from flexwarp.solver.newton_system import ELEMENT_KERNELS as ELEMENTS
 
 OUT_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "out")
 WARM_STEPS = 2  # eager step (load) + graph capture, then a replay
 TOL = 1e-9
-ELEMENT_KERNELS = ("beam_elements",)
-SOLVE_PREFIX = "structured_solve"
+ELEMENT_KERNELS = ("beam_elements", "beam_elements_cols")
+DEFAULT_VARIANTS = ("structured", "structured_pivot", "structured_swap", "structured_nopivot", "structured_nopivot_lb",
+                    "structured+columns", "structured_swap+columns", "structured_nopivot+columns")
+STEP_MODULES = ("generalized_alpha", "linear_solvers", "beam_element", "joints", "nodes")
+SOLVE_PREFIX = "structured_solve"  # the default's kernel and every variant's (structured_solve_<name>)
 
 
 def parse_args(argv):
@@ -45,8 +49,9 @@ def parse_args(argv):
     p.add_argument("--device", default="cuda:0", help="Warp device")
     p.add_argument("--models", default="FF10,RR", help="comma-separated model labels")
     p.add_argument("--batches", default="65536,16384", help="comma-separated batch sizes (largest first)")
-    p.add_argument("--variants", default=",".join(("structured",) + STRUCTURED_VARIANTS),
-                   help="comma-separated SolverOptions.linear_solver values; the first is the baseline")
+    p.add_argument("--variants", default=",".join(DEFAULT_VARIANTS),
+                   help="comma-separated SolverOptions.linear_solver values, each optionally +ELEMENT (an element "
+                   f"kernel of newton_system.ELEMENT_KERNELS: {', '.join(ELEMENTS)}); the first is the baseline")
     p.add_argument("--dt", type=float, default=1e-3, help="time step [s]")
     p.add_argument("--rho-inf", type=float, default=0.5, help="spectral radius at infinity")
     p.add_argument("--steps", type=int, default=20, help="timed steps per case")
@@ -63,23 +68,41 @@ def parse_args(argv):
     a.batches = sorted({int(x) for x in a.batches.split(",")}, reverse=True)
     a.variants = a.variants.split(",")
     for v in a.variants:
-        SolverOptions(dt=a.dt, linear_solver=v)  # one-line error on a bad name
+        solver, _, element = v.partition("+")
+        SolverOptions(dt=a.dt, linear_solver=solver)  # one-line error on a bad name
+        if element and element not in ELEMENTS:
+            raise InputError(f"--variants: element kernel {element!r} is not one of {', '.join(ELEMENTS)}")
     a.out = a.out or os.path.join(OUT_DIR, f"gpu_round2_{a.device.replace(':', '')}.md")
     check_writable(a.out, "--out")
     return a
 
 
 def make_sim(name, batch, a, variant, graphs=True):
+    """Model, State, handles and solver of one case; variant = linear_solver[+element kernel]."""
+    solver, _, element = variant.partition("+")
     model, state, hd = build(name, batch, a.device)
-    opts = SolverOptions(dt=a.dt, rho_inf=a.rho_inf, linear_solver=variant, use_graphs=graphs)
-    return model, state, hd, GeneralizedAlpha(model, opts)
+    opts = SolverOptions(dt=a.dt, rho_inf=a.rho_inf, linear_solver=solver, use_graphs=graphs)
+    sim = GeneralizedAlpha(model, opts)
+    sim.ws.element_kernel = element or "default"  # newton_system.ELEMENT_KERNELS (issue 16 switch)
+    return model, state, hd, sim
+
+
+def applies(name, variant):
+    """An element-kernel variant only where the model has beam elements."""
+    return "+" not in variant or "F" in str(parse_label(name).kinds)
 
 
 def compile_all(a):
-    """Loads every module each case launches (the first CUDA compile: a minute or two), apart from the timing."""
+    """Loads every module each case launches (the first CUDA compile: a minute or two), apart from the timing: the
+    step's modules on the device and the CPU (the reference) in parallel threads, then one short run per variant."""
     t0 = time.perf_counter()
+    mods = [wp.get_module(f"flexwarp.kernels.{m}") for m in STEP_MODULES]
+    mods += [k.module for k, _ in linear_solvers.STRUCTURED_VARIANTS.values() if k.module not in mods]
+    devices = list(dict.fromkeys([a.device, "cpu"]))
+    wp.force_load(device=devices, modules=mods, max_workers=min(16, os.cpu_count() or 1))
+    print(f"modules loaded in {time.perf_counter() - t0:.1f} s", flush=True)
     for name in a.models:
-        for variant in a.variants:
+        for variant in (v for v in a.variants if applies(name, v)):
             _, state, _, sim = make_sim(name, 2, a, variant)
             sim.initialize(state)
             for _ in range(WARM_STEPS):
@@ -149,7 +172,7 @@ def main(argv=None):
     for batch in a.batches:
         for name in a.models:
             base = None
-            for variant in a.variants:
+            for variant in (v for v in a.variants if applies(name, v)):
                 if time.perf_counter() - start > a.time_budget:
                     print(f"(time budget {a.time_budget:g} s spent: {name} batch {batch} {variant} and later skipped)")
                     break

@@ -444,7 +444,8 @@ STRUCTURED_VARIANTS = {
     "structured_swap": (make_structured_solve(inverse6_swap, "structured_solve_swap"), 256),
     "structured_nopivot": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot"), 256),
     # at most 128 registers (4 blocks of 128 threads per SM: 4x the occupancy), spills to shared memory
-    "structured_nopivot_lb": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot_lb",
+    # (a module of its own: a launch at another block size compiles its whole module again)
+    "structured_nopivot_lb": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot_lb", module="unique",
                                                     launch_bounds=(SMEM_BLOCK, 4), enable_cuda_smem_spilling=True),
                               SMEM_BLOCK),
 }
