@@ -38,8 +38,10 @@ OUT_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "out")
 WARM_STEPS = 2  # eager step (load) + graph capture, then a replay
 TOL = 1e-9
 ELEMENT_KERNELS = ("beam_elements", "beam_elements_cols")
-DEFAULT_VARIANTS = ("structured", "structured_pivot", "structured_swap", "structured_nopivot", "structured_nopivot_lb",
-                    "structured+columns", "structured_swap+columns", "structured_nopivot+columns")
+DEFAULT_VARIANTS = ("structured", "structured_pivot", "structured_swap", "structured_nopivot",
+                    "structured_nopivot_cols", "structured_swap_cols", "structured_nopivot_lb",
+                    "structured_nopivot_cols_lb3", "structured+columns", "structured_nopivot+columns",
+                    "structured_nopivot_cols+columns")
 STEP_MODULES = ("generalized_alpha", "linear_solvers", "beam_element", "joints", "nodes")
 SOLVE_PREFIX = "structured_solve"  # the default's kernel and every variant's (structured_solve_<name>)
 

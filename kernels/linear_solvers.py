@@ -375,6 +375,47 @@ def eliminate_node(
 
 
 @wp.func
+def eliminate_node_cols(
+    ainv: mat66d, i: int, p: int, ip: int, pi: int, ncol: int, elim_cols: wp.array2d(dtype=int), c0: int, b: int,
+    diag_io: wp.array2d(dtype=mat66d), offd_in: wp.array2d(dtype=mat66d), cpl_col_io: wp.array3d(dtype=vec6d),
+    cpl_row_io: wp.array3d(dtype=vec6d), border_io: wp.array3d(dtype=wp.float64), lmat: wp.array2d(dtype=mat66d),
+    gvec: wp.array2d(dtype=vec6d), gmat: wp.array3d(dtype=vec6d), sol_out: wp.array2d(dtype=wp.float64),
+):
+    """eliminate_node with L_i formed one column at a time (l_j = A_ii^-1 a_ip[:, j]) and used at once: column j of
+    A_pp -= A_pi l_j, entry j of each C_p -= l_j . C_i, so that only A_ii^-1 and A_pi stay live as 6x6 values
+    (A_ip, A_pp and L_i are read and written in memory element by element)."""
+    g = ainv * gvec[i, b]
+    gvec[i, b] = g
+    for zi in range(ncol):
+        z = elim_cols[i, zi]
+        gmat[i, z, b] = ainv * cpl_col_io[i, z, b]
+    if p >= 0:
+        a_pi = offd_in[pi, b]
+        gvec[p, b] = gvec[p, b] - a_pi * g
+        for zi in range(ncol):
+            z = elim_cols[i, zi]
+            cpl_col_io[p, z, b] = cpl_col_io[p, z, b] - a_pi * gmat[i, z, b]
+        for j in range(6):  # unrolled: compile-time element indices
+            aj = vec6d(offd_in[ip, b][0, j], offd_in[ip, b][1, j], offd_in[ip, b][2, j], offd_in[ip, b][3, j],
+                       offd_in[ip, b][4, j], offd_in[ip, b][5, j])
+            lj = ainv * aj
+            uj = a_pi * lj
+            for r in range(6):
+                lmat[i, b][r, j] = lj[r]
+                diag_io[p, b][r, j] = diag_io[p, b][r, j] - uj[r]
+            for zi in range(ncol):
+                z = elim_cols[i, zi]
+                cpl_row_io[p, z, b][j] = cpl_row_io[p, z, b][j] - wp.dot(lj, cpl_row_io[i, z, b])
+    for zi1 in range(ncol):
+        z1 = elim_cols[i, zi1]
+        crow = cpl_row_io[i, z1, b]
+        sol_out[b, c0 + z1] = sol_out[b, c0 + z1] - wp.dot(crow, g)
+        for zi2 in range(ncol):
+            z2 = elim_cols[i, zi2]
+            border_io[z1, z2, b] = border_io[z1, z2, b] - wp.dot(crow, gmat[i, z2, b])
+
+
+@wp.func
 def back_substitute(
     elim_order: wp.array(dtype=int), elim_parent: wp.array(dtype=int), elim_ncols: wp.array(dtype=int),
     elim_cols: wp.array2d(dtype=int), n_node: int, c0: int, b: int, lmat: wp.array2d(dtype=mat66d),
@@ -394,9 +435,10 @@ def back_substitute(
             sol_out[b, 6 * ni + c] = x[c]
 
 
-def make_structured_solve(inverse, name: str, **kernel_options):
-    """structured_solve with the 6x6 inverse `inverse` (a wp.func returning (inverse, ok)); kernel_options go to
-    wp.kernel (launch_bounds, enable_cuda_smem_spilling). Same parameters as structured_solve."""
+def make_structured_solve(inverse, name: str, eliminate=eliminate_node, **kernel_options):
+    """structured_solve with the 6x6 inverse `inverse` (a wp.func returning (inverse, ok)) and the node update
+    `eliminate` (eliminate_node or eliminate_node_cols); kernel_options go to wp.kernel (launch_bounds,
+    enable_cuda_smem_spilling, module). Same parameters as structured_solve."""
 
     def kernel(
         # Model (elimination plan, host-computed once):
@@ -427,7 +469,7 @@ def make_structured_solve(inverse, name: str, **kernel_options):
             if ok == 0:
                 status_out[b] = wp.static(Status.SINGULAR.value)
                 return
-            eliminate_node(ainv, i, elim_parent[i], elim_ip[i], elim_pi[i], elim_ncols[i], elim_cols, c0, b, diag_io,
+            eliminate(ainv, i, elim_parent[i], elim_ip[i], elim_pi[i], elim_ncols[i], elim_cols, c0, b, diag_io,
                            offd_in, cpl_col_io, cpl_row_io, border_io, lmat, gvec, gmat, sol_out)
         if nz > 0:
             if lu_solve(border_io, sol_out, b, nz, c0) == 0:
@@ -443,11 +485,19 @@ STRUCTURED_VARIANTS = {
     "structured_pivot": (make_structured_solve(inverse6, "structured_solve_pivot"), 256),
     "structured_swap": (make_structured_solve(inverse6_swap, "structured_solve_swap"), 256),
     "structured_nopivot": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot"), 256),
+    "structured_nopivot_cols": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot_cols",
+                                                      eliminate=eliminate_node_cols), 256),
+    "structured_swap_cols": (make_structured_solve(inverse6_swap, "structured_solve_swap_cols",
+                                                   eliminate=eliminate_node_cols), 256),
     # at most 128 registers (4 blocks of 128 threads per SM: 4x the occupancy), spills to shared memory
     # (a module of its own: a launch at another block size compiles its whole module again)
     "structured_nopivot_lb": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot_lb", module="unique",
                                                     launch_bounds=(SMEM_BLOCK, 4), enable_cuda_smem_spilling=True),
                               SMEM_BLOCK),
+    # column-wise update, at most 168 registers (3 blocks of 128 threads per SM)
+    "structured_nopivot_cols_lb3": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot_cols_lb3",
+                                                          eliminate=eliminate_node_cols, module="unique",
+                                                          launch_bounds=(SMEM_BLOCK, 3)), SMEM_BLOCK),
 }
 """linear_solver name -> (kernel, threads per block): "structured_pivot" is the default's algebra split into
 functions (the reference of the split), the others change the 6x6 inverse (and the register budget)."""

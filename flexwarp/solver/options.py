@@ -9,7 +9,8 @@ import numpy as np
 from flexwarp.io.schema import REQUIRED, Field, check_fields
 
 # issue 16: structured-solve variants (kernels.linear_solvers.STRUCTURED_VARIANTS; the defaults are unchanged)
-STRUCTURED_VARIANTS = ("structured_pivot", "structured_swap", "structured_nopivot", "structured_nopivot_lb")
+STRUCTURED_VARIANTS = ("structured_pivot", "structured_swap", "structured_nopivot", "structured_nopivot_cols",
+                       "structured_swap_cols", "structured_nopivot_lb", "structured_nopivot_cols_lb3")
 
 
 def alpha_coefficients(rho_inf: float):
