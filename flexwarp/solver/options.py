@@ -32,7 +32,8 @@ SOLVER_FIELDS = (
     Field("rtol", "float", "-", 1e-8, low=0.0, doc="relative increment tolerance"),
     Field("scaled", "bool", "", True, doc="Bottasso scaling of the iteration matrix (Sec. 4.3)"),
     Field("linear_solver", "choice", "", "auto", choices=("auto", "structured", "dense") + STRUCTURED_VARIANTS,
-          doc="structured elimination (auto: unless beam elements form a cycle) or the dense LU reference"),
+          doc="structured elimination (auto: unless beam elements form a cycle) or the dense LU reference; "
+          "structured_*: variants of the structured elimination for speed trials (the same solution to roundoff)"),
     Field("use_graphs", "bool", "", True, doc="replay the step from captured graphs after the first one"),
 )
 """SolverOptions' fields, declared once: scene files ([solver]) and sweep configs read the same declarations."""
