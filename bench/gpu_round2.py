@@ -114,9 +114,12 @@ def compile_all(a):
     return time.perf_counter() - t0
 
 
-def per_kernel(name, batch, a, variant):
-    """ms per Newton iteration of the element kernel and of the structured solve (one synchronised eager step)."""
-    _, state, _, sim = make_sim(name, batch, a, variant, graphs=False)
+def per_kernel(model, state, a, variant):
+    """ms per Newton iteration of the element kernel and of the structured solve (one synchronised eager step of
+    a solver without graphs on the timed case's model and state)."""
+    solver, _, element = variant.partition("+")
+    sim = GeneralizedAlpha(model, SolverOptions(dt=a.dt, rho_inf=a.rho_inf, linear_solver=solver, use_graphs=False))
+    sim.ws.element_kernel = element or "default"
     sim.initialize(state)
     sim.step(state)
     _, times, counts = profile(sim, state, 1, a.device)
@@ -128,7 +131,7 @@ def per_kernel(name, batch, a, variant):
     return elem / iters * 1e3, solve / iters * 1e3
 
 
-def run_case(name, batch, a, variant):
+def run_case(name, batch, a, variant, kernels):
     model, state, hd, sim = make_sim(name, batch, a, variant)
     sim.initialize(state)
     t0 = time.perf_counter()
@@ -144,7 +147,9 @@ def run_case(name, batch, a, variant):
     r = dict(rate=batch * a.steps / wall, us=wall / a.steps * 1e6, warm=warm, tip=tip_positions(state, hd),
              iters=float(state.newton_iters.numpy().mean()), ok=int((state.status.numpy() == 0).sum()),
              mem=arrays_bytes(model, state, sim.ws) / batch / 1024)
-    del model, state, sim
+    del sim
+    r["kernels"] = per_kernel(model, state, a, variant) if kernels else None
+    del model, state
     gc.collect()
     r["free"] = free_gib(a.device)
     return r
@@ -186,7 +191,7 @@ def main(argv=None):
                 if time.perf_counter() - start > a.time_budget:
                     print(f"(time budget {a.time_budget:g} s spent: {name} batch {batch} {variant} and later skipped)")
                     break
-                r = run_case(name, batch, a, variant)
+                r = run_case(name, batch, a, variant, batch == a.batches[0] and not a.no_profile)
                 if name not in refs:
                     refs[name] = cpu_reference(name, a.dt, WARM_STEPS + a.steps, a.rho_inf)
                 err = float(np.abs(r["tip"] - refs[name]).max())
@@ -194,9 +199,8 @@ def main(argv=None):
                 failed += not ok
                 base = base or r["rate"]
                 elem = solve = "-"
-                if batch == a.batches[0] and not a.no_profile:
-                    e, s = per_kernel(name, batch, a, variant)
-                    elem, solve = f"{e:.3f}", f"{s:.3f}"
+                if r["kernels"] is not None:
+                    elem, solve = (f"{x:.3f}" for x in r["kernels"])
                 line = (f"| {a.device} | {card} | {git_commit()} | {name} | {batch} | {variant} | {r['rate']:.4g} | "
                         f"{r['us']:.1f} | {r['rate'] / base:.2f}x | {r['iters']:.2f} | {r['ok']}/{batch} | {elem} | "
                         f"{solve} | {r['mem']:.1f} | {r['free']} | {err:.1e} | {'yes' if ok else 'NO'} |")
