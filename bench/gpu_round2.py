@@ -100,7 +100,9 @@ def compile_all(a):
     step's modules on the device and the CPU (the reference) in parallel threads, then one short run per variant."""
     t0 = time.perf_counter()
     mods = [wp.get_module(f"flexwarp.kernels.{m}") for m in STEP_MODULES]
-    mods += [k.module for k, _ in linear_solvers.STRUCTURED_VARIANTS.values() if k.module not in mods]
+    mods += [k.module for k, _ in linear_solvers.STRUCTURED_VARIANTS.values()]
+    mods += [k.module for k in ELEMENTS.values()]
+    mods = list({id(m): m for m in mods}.values())
     devices = list(dict.fromkeys([a.device, "cpu"]))
     wp.force_load(device=devices, modules=mods, max_workers=min(16, os.cpu_count() or 1))
     print(f"modules loaded in {time.perf_counter() - t0:.1f} s", flush=True)

@@ -11,6 +11,7 @@ from flexwarp.kernels import lie
 from flexwarp.kernels.lie import mat66d, vec6d
 
 wp.set_module_options({"enable_backward": False})
+wp.set_module_options({"enable_backward": False}, module=__name__ + "_variants")  # issue 16 variants (below)
 
 
 @wp.kernel
@@ -105,7 +106,7 @@ def stiffness_row_blocks(
             out_b[slot_b, b][r, j] = col[r]
 
 
-@wp.kernel
+@wp.kernel(module=__name__ + "_variants")  # a module apart: the default path does not compile it
 def beam_elements_cols(
     # Model:
     elem_node: wp.array2d(dtype=int),

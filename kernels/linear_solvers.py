@@ -477,7 +477,13 @@ def make_structured_solve(inverse, name: str, eliminate=eliminate_node, **kernel
                 return
         back_substitute(elim_order, elim_parent, elim_ncols, elim_cols, n_node, c0, b, lmat, gvec, gmat, sol_out)
 
-    return wp.kernel(kernel, name=name, enable_backward=False, **kernel_options)
+    kernel_options.setdefault("module", VARIANT_MODULE)
+    k = wp.kernel(kernel, name=name, enable_backward=False, **kernel_options)
+    wp.set_module_options({"enable_backward": False}, module=k.module)  # no adjoints of the functions either
+    return k
+
+
+VARIANT_MODULE = __name__ + "_variants"  # apart: the default path does not compile (or wait for) the variants
 
 
 SMEM_BLOCK = 128  # threads per block of the shared-memory-spilling variant (its launch bound)
