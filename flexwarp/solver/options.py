@@ -8,7 +8,8 @@ import numpy as np
 
 from flexwarp.io.schema import REQUIRED, Field, check_fields
 
-# issue 16: structured-solve variants (kernels.linear_solvers.STRUCTURED_VARIANTS; the defaults are unchanged)
+# issue 16: structured-solve variants (kernels.linear_solvers.STRUCTURED_VARIANTS) for speed trials, accepted as
+# SolverOptions.linear_solver from Python (not in scene files or sweeps); the defaults are unchanged
 STRUCTURED_VARIANTS = ("structured_pivot", "structured_swap", "structured_nopivot", "structured_nopivot_cols",
                        "structured_swap_cols", "structured_nopivot_lb", "structured_nopivot_cols_lb3")
 
@@ -31,9 +32,8 @@ SOLVER_FIELDS = (
     Field("atol", "float", "m, rad", 1e-10, low=0.0, low_open=True, doc="absolute increment tolerance"),
     Field("rtol", "float", "-", 1e-8, low=0.0, doc="relative increment tolerance"),
     Field("scaled", "bool", "", True, doc="Bottasso scaling of the iteration matrix (Sec. 4.3)"),
-    Field("linear_solver", "choice", "", "auto", choices=("auto", "structured", "dense") + STRUCTURED_VARIANTS,
-          doc="structured elimination (auto: unless beam elements form a cycle) or the dense LU reference; "
-          "structured_*: variants of the structured elimination for speed trials (the same solution to roundoff)"),
+    Field("linear_solver", "choice", "", "auto", choices=("auto", "structured", "dense"),
+          doc="structured elimination (auto: unless beam elements form a cycle) or the dense LU reference"),
     Field("use_graphs", "bool", "", True, doc="replay the step from captured graphs after the first one"),
 )
 """SolverOptions' fields, declared once: scene files ([solver]) and sweep configs read the same declarations."""
@@ -60,7 +60,13 @@ class SolverOptions:
     def __post_init__(self):
         if isinstance(self.dt, np.floating):
             self.dt = float(self.dt)
-        check_fields("SolverOptions", SOLVER_FIELDS, self)
+        solver = self.linear_solver
+        if solver in STRUCTURED_VARIANTS:  # issue 16 speed trials: Python API only, checked as "structured"
+            self.linear_solver = "structured"
+        try:
+            check_fields("SolverOptions", SOLVER_FIELDS, self)
+        finally:
+            self.linear_solver = solver
 
 
 # ---- set-up warning (issue 17) ----
