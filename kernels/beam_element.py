@@ -82,26 +82,27 @@ def beam_elements(
 # selected by flexwarp.solver.newton_system.ELEMENT_KERNELS, the default above is unchanged) ----
 @wp.func
 def stiffness_row_blocks(
-    pr: mat66d, dr: mat66d, pa: mat66d, pb: mat66d, kmat: wp.array2d(dtype=mat66d), ks: int, e: int,
-    s_geo: wp.float64, s_mat: wp.float64,
+    pr: mat66d, xr: vec6d, f: vec6d, c: wp.float64, a2: wp.float64, da2: wp.float64, pa: mat66d, pb: mat66d,
+    kmat: wp.array2d(dtype=mat66d), ks: int, e: int, s_geo: wp.float64, s_mat: wp.float64,
     tan_in: wp.array2d(dtype=mat66d), b: int, na: int, nb: int,
     out_a: wp.array2d(dtype=mat66d), slot_a: int, out_b: wp.array2d(dtype=mat66d), slot_b: int,
 ):
-    """The row blocks of node r (P_r, D_r) of Sec. 2.3's tangent: out_a[slot_a] = (s_mat P_r^T K P_a + s_geo D_r P_a)
-    T_a and out_b[slot_b] the same with P_b, T_b, one column j at a time: u = P_c T_c[:, j], column =
-    s_mat P_r^T (K u) + s_geo D_r u (K, the tangent's columns are read from memory, the results written there)."""
+    """The row blocks of node r (P_r, D_r = D(x_r, f), x_a = -d, x_b = d) of Sec. 2.3's tangent: out_a[slot_a] =
+    (s_mat P_r^T K P_a + s_geo D_r P_a) T_a and out_b[slot_b] the same with P_b, T_b, one column j at a time:
+    u = P_c T_c[:, j], column = s_mat P_r^T (K u) + s_geo D_r u, D_r u by vector operations (no 6x6 D_r); K and
+    the tangent's columns are read from memory, the results written there."""
     prt = wp.transpose(pr)
     for j in range(6):  # unrolled: every index a compile-time constant (a runtime one sends the matrix to local memory)
         ta = vec6d(tan_in[b, na][0, j], tan_in[b, na][1, j], tan_in[b, na][2, j], tan_in[b, na][3, j],
                    tan_in[b, na][4, j], tan_in[b, na][5, j])
         u = pa * ta
-        col = s_mat * (prt * (kmat[ks, e] * u)) + s_geo * (dr * u)
+        col = s_mat * (prt * (kmat[ks, e] * u)) + s_geo * lie.se3_tan_inv_t_deriv_apply(xr, f, u, c, a2, da2)
         for r in range(6):
             out_a[slot_a, b][r, j] = col[r]
         tb = vec6d(tan_in[b, nb][0, j], tan_in[b, nb][1, j], tan_in[b, nb][2, j], tan_in[b, nb][3, j],
                    tan_in[b, nb][4, j], tan_in[b, nb][5, j])
         u = pb * tb
-        col = s_mat * (prt * (kmat[ks, e] * u)) + s_geo * (dr * u)
+        col = s_mat * (prt * (kmat[ks, e] * u)) + s_geo * lie.se3_tan_inv_t_deriv_apply(xr, f, u, c, a2, da2)
         for r in range(6):
             out_b[slot_b, b][r, j] = col[r]
 
@@ -158,9 +159,7 @@ def beam_elements_cols(
     eres_out[2 * e, b] = res_scale * (wp.transpose(pa) * f)
     eres_out[2 * e + 1, b] = res_scale * (wp.transpose(pb) * f)
     s_mat = k_scale / length
-    dm = lie.se3_tan_inv_t_deriv_c(-d, f, c, a2, da2)
-    stiffness_row_blocks(pa, dm, pa, pb, elem_stiffness, ks, e, k_scale, s_mat, tan_in, b, na, nb, ediag_out, 2 * e,
-                         offd_out, 2 * e)
-    dp = lie.se3_tan_inv_t_deriv_c(d, f, c, a2, da2)
-    stiffness_row_blocks(pb, dp, pa, pb, elem_stiffness, ks, e, k_scale, s_mat, tan_in, b, na, nb, offd_out, 2 * e + 1,
-                         ediag_out, 2 * e + 1)
+    stiffness_row_blocks(pa, -d, f, c, a2, da2, pa, pb, elem_stiffness, ks, e, k_scale, s_mat, tan_in, b, na, nb,
+                         ediag_out, 2 * e, offd_out, 2 * e)
+    stiffness_row_blocks(pb, d, f, c, a2, da2, pa, pb, elem_stiffness, ks, e, k_scale, s_mat, tan_in, b, na, nb,
+                         offd_out, 2 * e + 1, ediag_out, 2 * e + 1)

@@ -434,3 +434,41 @@ def se3_log_static(h: wp.mat44d):
     w = so3_log_static(rot(h))
     u = wp.transpose(so3_tan_inv(w)) * pos(h)
     return twist(u, w)
+
+
+@wp.func
+def _g_helper_apply(w: wp.vec3d, v: wp.vec3d, y: wp.vec3d, c: wp.float64, a2: wp.float64):
+    """_g_helper(w, v, c, a2) y with vector operations only."""
+    wy = wp.dot(w, y)
+    return HALF * wp.cross(v, y) + c * (wp.dot(w, v) * y + wp.dot(v, y) * w - (TWO * wy) * v) + (a2 * wy) * wp.cross(
+        w, wp.cross(w, v)
+    )
+
+
+@wp.func
+def se3_tan_inv_t_deriv_apply(x: vec6d, f: vec6d, y: vec6d, c: wp.float64, a2: wp.float64, da2: wp.float64):
+    """D(x, f) y (se3_tan_inv_t_deriv_c applied to y, Sec. 1.5) with vector operations only, no 3x3 or 6x6
+    temporaries: [d01 y_w; d10 y_u + d11 y_w]."""
+    u = lin(x)
+    w = ang(x)
+    n = lin(f)
+    m = ang(f)
+    yu = lin(y)
+    yw = ang(y)
+    wu = wp.dot(w, u)
+    wn = wp.dot(w, n)
+    w2n = wp.cross(w, wp.cross(w, n))
+    wyw = wp.dot(w, yw)
+    top = _g_helper_apply(w, n, yw, c, a2)
+    d10 = HALF * wp.cross(n, yu) - c * (wp.cross(w, wp.cross(n, yu)) + wp.cross(wp.cross(w, n), yu)) + (
+        a2 * wp.dot(w, yu)
+    ) * w2n
+    d11 = (
+        -c * wp.cross(wp.cross(u, n), yw)
+        - c * wp.cross(u, wp.cross(n, yw))
+        + a2 * (wp.dot(u, yw) * w2n + wu * (wn * yw + wp.dot(n, yw) * w - (TWO * wyw) * n))
+        + (a2 * wyw) * (wp.cross(w, wp.cross(u, n)) + wp.cross(u, wp.cross(w, n)))
+        + (da2 * wu * wyw) * w2n
+        + _g_helper_apply(w, m, yw, c, a2)
+    )
+    return twist(top, d10 + d11)

@@ -240,3 +240,26 @@ def test_so3_log_static_equals_so3_log(rng, device):
     np.testing.assert_array_equal(o[:, 1], o[:, 0])
     np.testing.assert_allclose(np.abs(o[3:, 0] @ np.ones(3)), np.abs((axes * phi[:, None])[3:] @ np.ones(3)),
                                atol=1e-9)
+
+
+@wp.kernel
+def _deriv(x: wp.array(dtype=lie.vec6d), f: wp.array(dtype=lie.vec6d), y: wp.array(dtype=lie.vec6d),
+           out: wp.array2d(dtype=lie.vec6d)):
+    i = wp.tid()
+    p2 = wp.dot(lie.ang(x[i]), lie.ang(x[i]))
+    c, a2, da2 = lie.coef_c(p2), lie.coef_a2(p2), lie.coef_da2(p2)
+    out[i, 0] = lie.se3_tan_inv_t_deriv_c(x[i], f[i], c, a2, da2) * y[i]
+    out[i, 1] = lie.se3_tan_inv_t_deriv_apply(x[i], f[i], y[i], c, a2, da2)
+
+
+def test_deriv_apply_equals_matrix_form(rng, device):
+    """D(x, f) y by vector operations = the 6x6 D(x, f) times y, small and large rotations (1e-14 relative)."""
+    n = 50
+    x = rng.normal(size=(n, 6)) * np.r_[np.ones(25), np.full(25, 0.02)][:, None]
+    f, y = rng.normal(size=(n, 6)), rng.normal(size=(n, 6))
+    arrs = [wp.array(a, dtype=lie.vec6d, device=device) for a in (x, f, y)]
+    out = wp.zeros((n, 2), dtype=lie.vec6d, device=device)
+    wp.launch(_deriv, dim=n, inputs=arrs, outputs=[out], device=device)
+    o = out.numpy()
+    assert np.abs(o[:, 0]).max() > 0.1
+    np.testing.assert_allclose(o[:, 1], o[:, 0], atol=1e-14 * np.abs(o[:, 0]).max(), rtol=0)
