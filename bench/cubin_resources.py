@@ -70,19 +70,34 @@ def cubin_kernels(path):
     return {k: v for k, v in out.items() if k.endswith("_cuda_kernel_forward")}
 
 
+def variant_modules():
+    """(label, Warp module) of the issue-16 variant kernels (their own modules, some with their own launch bounds)."""
+    from flexwarp.kernels import beam_element, linear_solvers
+
+    out = {}
+    for kernel, _ in linear_solvers.STRUCTURED_VARIANTS.values():
+        out.setdefault(kernel.module.name, kernel.module)
+    out[beam_element.beam_elements_cols.module.name] = beam_element.beam_elements_cols.module
+    return [(name.replace("flexwarp.kernels.", "") if name.startswith("flexwarp.") else "(own module)", mod)
+            for name, mod in out.items()]
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--arch", type=int, default=90, help="CUDA compute capability (90 = H100)")
     p.add_argument("--modules", default=",".join(MODULES), help="flexwarp.kernels modules")
+    p.add_argument("--no-variants", action="store_true", help="leave out the issue-16 variant modules")
     p.add_argument("--out", help="markdown table to write")
     a = p.parse_args(argv)
     if a.out:
         check_writable(a.out, "--out")
     wp.init()
     lines = []
+    mods = [(name, importlib.import_module(f"flexwarp.kernels.{name}")) for name in a.modules.split(",")]
+    if not a.no_variants:
+        mods += variant_modules()
     with tempfile.TemporaryDirectory() as tmp:
-        for name in a.modules.split(","):
-            mod = importlib.import_module(f"flexwarp.kernels.{name}")
+        for name, mod in mods:
             t0 = time.perf_counter()
             path = wp.compile_aot_module(mod, arch=a.arch, module_dir=tmp, use_ptx=False)[0]
             dt = time.perf_counter() - t0
