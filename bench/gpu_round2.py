@@ -40,7 +40,7 @@ WARM_STEPS = 2  # eager step (load) + graph capture, then a replay
 TOL = 1e-9
 ELEMENT_KERNELS = ("beam_elements", "beam_elements_cols")
 DEFAULT_VARIANTS = ("structured", "structured_pivot", "structured_swap", "structured_nopivot",
-                    "structured_nopivot_cols", "structured_swap_cols", "structured_nopivot_lb",
+                    "structured_nopivot_cols", "structured_swap_cols", "structured_nopivot_cols_lb4",
                     "structured_nopivot_cols_lb3", "structured+columns", "structured_nopivot+columns",
                     "structured_nopivot_cols+columns")
 STEP_MODULES = ("generalized_alpha", "linear_solvers", "beam_element", "joints", "nodes")

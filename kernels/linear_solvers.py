@@ -382,27 +382,29 @@ def eliminate_node_cols(
     gvec: wp.array2d(dtype=vec6d), gmat: wp.array3d(dtype=vec6d), sol_out: wp.array2d(dtype=wp.float64),
 ):
     """eliminate_node with L_i formed one column at a time (l_j = A_ii^-1 a_ip[:, j]) and used at once: column j of
-    A_pp -= A_pi l_j, entry j of each C_p -= l_j . C_i, so that only A_ii^-1 and A_pi stay live as 6x6 values
-    (A_ip, A_pp and L_i are read and written in memory element by element)."""
+    A_pp -= A_pi l_j, entry j of each C_p -= l_j . C_i, so that only A_ii^-1 stays live as a 6x6 value (A_ip, A_pi,
+    A_pp and L_i are read and written in memory element by element)."""
     g = ainv * gvec[i, b]
     gvec[i, b] = g
     for zi in range(ncol):
         z = elim_cols[i, zi]
         gmat[i, z, b] = ainv * cpl_col_io[i, z, b]
     if p >= 0:
-        a_pi = offd_in[pi, b]
-        gvec[p, b] = gvec[p, b] - a_pi * g
+        gvec[p, b] = gvec[p, b] - offd_in[pi, b] * g
         for zi in range(ncol):
             z = elim_cols[i, zi]
-            cpl_col_io[p, z, b] = cpl_col_io[p, z, b] - a_pi * gmat[i, z, b]
+            cpl_col_io[p, z, b] = cpl_col_io[p, z, b] - offd_in[pi, b] * gmat[i, z, b]
         for j in range(6):  # unrolled: compile-time element indices
             aj = vec6d(offd_in[ip, b][0, j], offd_in[ip, b][1, j], offd_in[ip, b][2, j], offd_in[ip, b][3, j],
                        offd_in[ip, b][4, j], offd_in[ip, b][5, j])
             lj = ainv * aj
-            uj = a_pi * lj
             for r in range(6):
                 lmat[i, b][r, j] = lj[r]
-                diag_io[p, b][r, j] = diag_io[p, b][r, j] - uj[r]
+            for r in range(6):  # (A_pi l_j)[r], A_pi read from memory (cached), not held
+                ur = wp.float64(0.0)
+                for q in range(6):
+                    ur = ur + offd_in[pi, b][r, q] * lj[q]
+                diag_io[p, b][r, j] = diag_io[p, b][r, j] - ur
             for zi in range(ncol):
                 z = elim_cols[i, zi]
                 cpl_row_io[p, z, b][j] = cpl_row_io[p, z, b][j] - wp.dot(lj, cpl_row_io[i, z, b])
@@ -495,11 +497,13 @@ STRUCTURED_VARIANTS = {
                                                       eliminate=eliminate_node_cols), 256),
     "structured_swap_cols": (make_structured_solve(inverse6_swap, "structured_solve_swap_cols",
                                                    eliminate=eliminate_node_cols), 256),
-    # at most 128 registers (4 blocks of 128 threads per SM: 4x the occupancy), spills to shared memory
-    # (a module of its own: a launch at another block size compiles its whole module again)
-    "structured_nopivot_lb": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot_lb", module="unique",
-                                                    launch_bounds=(SMEM_BLOCK, 4), enable_cuda_smem_spilling=True),
-                              SMEM_BLOCK),
+    # column-wise update, at most 128 registers (4 blocks of 128 threads per SM: 4x the occupancy), spills to
+    # shared memory where the CUDA toolkit can (a module of its own: a launch at another block size compiles its
+    # whole module again)
+    "structured_nopivot_cols_lb4": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot_cols_lb4",
+                                                          eliminate=eliminate_node_cols, module="unique",
+                                                          launch_bounds=(SMEM_BLOCK, 4),
+                                                          enable_cuda_smem_spilling=True), SMEM_BLOCK),
     # column-wise update, at most 168 registers (3 blocks of 128 threads per SM)
     "structured_nopivot_cols_lb3": (make_structured_solve(inverse6_nopivot, "structured_solve_nopivot_cols_lb3",
                                                           eliminate=eliminate_node_cols, module="unique",

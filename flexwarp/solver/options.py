@@ -11,7 +11,7 @@ from flexwarp.io.schema import REQUIRED, Field, check_fields
 # issue 16: structured-solve variants (kernels.linear_solvers.STRUCTURED_VARIANTS) for speed trials, accepted as
 # SolverOptions.linear_solver from Python (not in scene files or sweeps); the defaults are unchanged
 STRUCTURED_VARIANTS = ("structured_pivot", "structured_swap", "structured_nopivot", "structured_nopivot_cols",
-                       "structured_swap_cols", "structured_nopivot_lb", "structured_nopivot_cols_lb3")
+                       "structured_swap_cols", "structured_nopivot_cols_lb4", "structured_nopivot_cols_lb3")
 
 
 def alpha_coefficients(rho_inf: float):
