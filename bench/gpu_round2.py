@@ -99,12 +99,13 @@ def compile_all(a):
     """Loads every module each case launches (the first CUDA compile: a minute or two), apart from the timing: the
     step's modules on the device and the CPU (the reference) in parallel threads, then one short run per variant."""
     t0 = time.perf_counter()
-    mods = [wp.get_module(f"flexwarp.kernels.{m}") for m in STEP_MODULES]
-    mods += [k.module for k, _ in linear_solvers.STRUCTURED_VARIANTS.values()]
-    mods += [k.module for k in ELEMENTS.values()]
-    mods = list({id(m): m for m in mods}.values())
-    devices = list(dict.fromkeys([a.device, "cpu"]))
-    wp.force_load(device=devices, modules=mods, max_workers=min(16, os.cpu_count() or 1))
+    step = [wp.get_module(f"flexwarp.kernels.{m}") for m in STEP_MODULES]
+    mods = step + [k.module for k, _ in linear_solvers.STRUCTURED_VARIANTS.values()]
+    mods = list({id(m): m for m in mods + [k.module for k in ELEMENTS.values()]}.values())
+    workers = min(16, os.cpu_count() or 1)
+    wp.force_load(device=a.device, modules=mods, max_workers=workers)
+    if a.device != "cpu":  # the reference runs the default solver on the CPU
+        wp.force_load(device="cpu", modules=step, max_workers=workers)
     print(f"modules loaded in {time.perf_counter() - t0:.1f} s", flush=True)
     for name in a.models:
         for variant in (v for v in a.variants if applies(name, v)):
