@@ -104,6 +104,9 @@ def compile_all(a):
     mods = list({id(m): m for m in mods + [k.module for k in ELEMENTS.values()]}.values())
     workers = min(16, os.cpu_count() or 1)
     wp.force_load(device=a.device, modules=mods, max_workers=workers)
+    bounded = [k.module for k, block in linear_solvers.STRUCTURED_VARIANTS.values() if block != 256]
+    if bounded:  # the launch-bound variants run at their own block size (a module per size)
+        wp.force_load(device=a.device, modules=bounded, block_dim=linear_solvers.SMEM_BLOCK, max_workers=workers)
     if a.device != "cpu":  # the reference runs the default solver on the CPU
         wp.force_load(device="cpu", modules=step, max_workers=workers)
     print(f"modules loaded in {time.perf_counter() - t0:.1f} s", flush=True)
