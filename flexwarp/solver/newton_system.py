@@ -21,6 +21,9 @@ from flexwarp.model import Model, State
 from flexwarp.solver.elimination import elimination_plan
 from flexwarp.solver.workspace import Workspace, block_array, zero
 
+# issue 16: element-kernel variants, chosen by ws.element_kernel (absent: "default"; bench/gpu_round2.py sets it)
+ELEMENT_KERNELS = {"default": beam_element.beam_elements, "columns": beam_element.beam_elements_cols}
+
 
 def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, lam, res_scale, k_scale, m_scale,
              c_scale, time_offset=0.0, acc_level=0, fd_eps=2e-4):
@@ -34,7 +37,7 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
         zero(arr)
     g = wp.vec3d(*model.gravity)
     if model.n_elem:
-        wp.launch(beam_element.beam_elements, dim=(model.n_elem, b),
+        wp.launch(ELEMENT_KERNELS[getattr(ws, "element_kernel", "default")], dim=(model.n_elem, b),
                   inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, model.rest_start,
                           model.rest_input, model.rest_comp, int(model.n_strain_input > 0), ws.active, pose, tan,
                           state.strain_input, state.load_factor, f(res_scale), f(k_scale)],
@@ -92,7 +95,7 @@ def _prepare_structured(model: Model, ws: Workspace, method: str) -> str:
         return method
     plan = elimination_plan(model)
     if plan is None:
-        if method == "structured":
+        if method == "structured" or method in linear_solvers.STRUCTURED_VARIANTS:
             raise InputError("linear_solver 'structured' needs beam elements without cycles; use 'dense'")
         return "dense"
     dev = model.device
@@ -115,6 +118,15 @@ def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
             contact.limit_step(model, ws)
         return
     p = ws.plan
+    if method in linear_solvers.STRUCTURED_VARIANTS:  # issue 16: variants of the structured solve
+        kernel, block = linear_solvers.STRUCTURED_VARIANTS[method]
+        wp.launch(kernel, dim=model.batch, block_dim=block,
+                  inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], model.n_node, ws.nz,
+                          ws.active, ws.resid, ws.diag, ws.offd, ws.cpl_col, ws.cpl_row, ws.border, ws.lmat, ws.gvec,
+                          ws.gmat], outputs=[ws.sol, ws.status], device=model.device)
+        if model.contact is not None:
+            contact.limit_step(model, ws)
+        return
     wp.launch(linear_solvers.structured_solve, dim=model.batch,
               inputs=[p["order"], p["parent"], p["ip"], p["pi"], p["ncols"], p["cols"], model.n_node, ws.nz, ws.active,
                       ws.resid,

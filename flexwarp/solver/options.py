@@ -8,6 +8,11 @@ import numpy as np
 
 from flexwarp.io.schema import REQUIRED, Field, check_fields
 
+# issue 16: structured-solve variants (kernels.linear_solvers.STRUCTURED_VARIANTS) for speed trials, accepted as
+# SolverOptions.linear_solver from Python (not in scene files or sweeps); the defaults are unchanged
+STRUCTURED_VARIANTS = ("structured_pivot", "structured_swap", "structured_nopivot", "structured_nopivot_cols",
+                       "structured_swap_cols", "structured_nopivot_cols_lb4", "structured_nopivot_cols_lb3")
+
 
 def alpha_coefficients(rho_inf: float):
     """alpha_m = (2 rho - 1)/(rho + 1), alpha_f = rho/(rho + 1), gamma = 1/2 + alpha_f - alpha_m,
@@ -55,7 +60,13 @@ class SolverOptions:
     def __post_init__(self):
         if isinstance(self.dt, np.floating):
             self.dt = float(self.dt)
-        check_fields("SolverOptions", SOLVER_FIELDS, self)
+        solver = self.linear_solver
+        if solver in STRUCTURED_VARIANTS:  # issue 16 speed trials: Python API only, checked as "structured"
+            self.linear_solver = "structured"
+        try:
+            check_fields("SolverOptions", SOLVER_FIELDS, self)
+        finally:
+            self.linear_solver = solver
 
 
 # ---- set-up warning (issue 17) ----
