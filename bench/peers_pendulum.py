@@ -79,12 +79,13 @@ def run_flexwarp(device, batch, dt, n_steps, options=None):
     """Steps the pendulum n_steps; returns (warm-up s, steady s per step, tip (B, 3), Newton iterations)."""
     import warp as wp
 
-    from flexwarp.solver import GeneralizedAlpha, SolverOptions
+    from flexwarp.solver import SolverOptions
+    from flexwarp.solver.rigid_tree import make_solver
 
     t0 = time.perf_counter()
     b, tip_node, tip_off = flexwarp_builder()
     model, state = b.finalize(batch=batch, device=device)
-    sim = GeneralizedAlpha(model, SolverOptions(dt=dt, **(options or {})))
+    sim = make_solver(model, SolverOptions(dt=dt, **(options or {})))
     warm_n = min(2, n_steps)
     sim.initialize(state)
     for _ in range(warm_n):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from flexwarp.errors import InputError
 from flexwarp.kernels import generalized_alpha as step_kernels
 from flexwarp.kernels import joint_charts
 from flexwarp.kernels.codes import CHARTED_JOINTS, DriveKind
@@ -30,6 +31,9 @@ class GeneralizedAlpha:
     """
 
     def __init__(self, model: Model, options: SolverOptions, retry: bool = True):
+        if options.coordinates != "nodal":
+            raise InputError(f"SolverOptions.coordinates = {options.coordinates!r} is stepped by JointCoordinates: "
+                             "build the solver with flexwarp.solver.make_solver(model, options)")
         self.model = model
         self.options = options
         warn_undamped_constraints(options, model.n_joint)  # issue 17

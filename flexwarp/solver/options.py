@@ -35,6 +35,9 @@ SOLVER_FIELDS = (
     Field("linear_solver", "choice", "", "auto", choices=("auto", "structured", "dense"),
           doc="structured elimination (auto: unless beam elements form a cycle) or the dense LU reference"),
     Field("use_graphs", "bool", "", True, doc="replay the step from captured graphs after the first one"),
+    Field("coordinates", "choice", "", "nodal", choices=("nodal", "joint"),
+          doc="nodal: every body a node on SE(3), joints by multipliers; joint: a tree of rigid bodies stepped on "
+              "its joint coordinates (Sec. 15; refused for any beam, loop or multi-coordinate joint)"),
 )
 """SolverOptions' fields, declared once: scene files ([solver]) and sweep configs read the same declarations."""
 
@@ -56,6 +59,7 @@ class SolverOptions:
     scaled: bool = True
     linear_solver: str = "auto"
     use_graphs: bool = True
+    coordinates: str = "nodal"
 
     def __post_init__(self):
         if isinstance(self.dt, np.floating):

@@ -167,8 +167,10 @@ class JointCoordinates:
         return r.numpy(), mm.numpy(), jac.numpy()
 
 
-def make_solver(model: Model, options: SolverOptions, coordinates: str = "nodal"):
-    """GeneralizedAlpha (coordinates "nodal", the default) or JointCoordinates ("joint") for the model."""
+def make_solver(model: Model, options: SolverOptions, coordinates: str | None = None):
+    """GeneralizedAlpha (coordinates "nodal", the default) or JointCoordinates ("joint") for the model;
+    `coordinates` (if given) overrides options.coordinates."""
+    coordinates = options.coordinates if coordinates is None else coordinates
     if coordinates not in COORDINATES:
         raise InputError(f"coordinates must be one of {COORDINATES}, got {coordinates!r}")
     if coordinates == "joint":

@@ -247,7 +247,7 @@ def run_scene(scene, batch=1, device="cpu", dt=None, t_end=None, progress=False,
     checkpoint's; the result matches the uninterrupted run bit for bit and holds the whole recording from t = 0)."""
     import warp as wp
 
-    from flexwarp.solver import GeneralizedAlpha
+    from flexwarp.solver import make_solver
 
     builder, rec_spec, spec = scene if isinstance(scene, tuple) else load_scene(scene, base_dir=base_dir)
     dt, t_end = _check_override("--dt", dt, False), _check_override("--t-end", t_end, True)
@@ -264,7 +264,7 @@ def run_scene(scene, batch=1, device="cpu", dt=None, t_end=None, progress=False,
     info = getattr(builder, "scene_info", None)
     name = getattr(info, "name", "scene")
     model, state = builder.finalize(batch=batch, device=device)
-    sim = GeneralizedAlpha(model, spec.options)
+    sim = make_solver(model, spec.options)
     recording = Recording(batch, n_steps, rec_spec.every, rec_spec.nodes, model.n_node)
     checkpointer = _Checkpointer(checkpoint, spec, builder, batch, device, rec_spec, rec_spec.frames, name)
     if ck is not None:
