@@ -47,6 +47,9 @@ class GeneralizedAlpha:
         charted = np.isin(jt, [int(c) for c in CHARTED_JOINTS])
         # joints whose coordinates are re-charted past pi
         self._has_charts = bool(np.any(charted & (jd == DriveKind.PASSIVE)))
+        # the active count read on the host between iterations: on the CPU a zero-copy view read after the
+        # (synchronous) launches, made once; elsewhere a copy per read
+        self._n_active_view = self.ws.n_active.numpy() if wp.get_device(model.device).is_cpu else None
 
     def initialize(self, state: State):
         """Consistent initial accelerations and multipliers from [[M, B^T], [B, 0]] [vdot; lam] =
@@ -147,21 +150,27 @@ class GeneralizedAlpha:
         wp.capture_launch(graphs["pre"])
         self._newton_loop(lambda: wp.capture_launch(graphs["iter"]))
         wp.capture_launch(graphs["retry"])
-        if self.ws.n_active.numpy()[0] > 0:
+        if self._n_active() > 0:
             self._newton_loop(lambda: wp.capture_launch(graphs["iter"]))
         wp.capture_launch(graphs["post"])
+
+    def _n_active(self) -> int:
+        """Instances still iterating (ws.n_active[0]), read on the host."""
+        if self._n_active_view is not None:
+            return int(self._n_active_view[0])
+        return int(self.ws.n_active.numpy()[0])
 
     def _newton_loop(self, iteration):
         for _ in range(self.options.max_iter):
             iteration()
-            if self.ws.n_active.numpy()[0] == 0:
+            if self._n_active() == 0:
                 break
 
     def _step_eager(self, state):
         self._pre(state)
         self._newton_loop(lambda: self._iteration(state))
         self._retry(state)
-        if self.ws.n_active.numpy()[0] > 0:
+        if self._n_active() > 0:
             self._newton_loop(lambda: self._iteration(state))
         self._post(state)
 

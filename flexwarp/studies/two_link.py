@@ -112,6 +112,40 @@ def _warm_up(builder, opts, batch, device) -> float:
     return time.perf_counter() - t0
 
 
+class _HostView:
+    """numpy() of a state array as tip_positions reads it: a zero-copy view made once on the CPU (its launches
+    are synchronous, so the view holds the last step's values), a fresh copy per refresh elsewhere."""
+
+    def __init__(self, array):
+        self.array = array
+        self.view = array.numpy()
+
+    def numpy(self):
+        return self.view
+
+
+class _HostViews:
+    """The state arrays a run records after every step (pose, q, newton_iters) on the host."""
+
+    def __init__(self, state):
+        self.on_cpu = wp.get_device(state.pose.device).is_cpu
+        self.pose = _HostView(state.pose)
+        self._q, self._iters = _HostView(state.q), _HostView(state.newton_iters)
+
+    def refresh(self):
+        if not self.on_cpu:
+            for v in (self.pose, self._q, self._iters):
+                v.view = v.array.numpy()
+
+    @property
+    def q(self):
+        return self._q.view
+
+    @property
+    def newton_iters(self):
+        return self._iters.view
+
+
 def _progress_bar(progress, n_steps, label):
     if not progress:
         return None
@@ -144,17 +178,19 @@ def run(model="FF", elements=None, dt=1e-2, t_end=DEFAULT_T_END, drive="rest-to-
     sim = GeneralizedAlpha(model_, opts)
     tips = np.zeros((batch, n_steps + 1, 3))
     elbow = np.zeros((batch, n_steps + 1))
-    iters = np.zeros(n_steps)
+    step_iters = np.zeros((batch, n_steps), dtype=np.int64)
     bar = _progress_bar(progress, n_steps, str(lab))
     try:
         t0 = time.perf_counter()
         sim.initialize(state)
-        tips[:, 0] = tip_positions(state, hd)
+        host = _HostViews(state)
+        tips[:, 0] = tip_positions(host, hd)
         for k in range(n_steps):
             sim.step(state)
-            tips[:, k + 1] = tip_positions(state, hd)
-            elbow[:, k + 1] = state.q.numpy()[:, 0]
-            iters[k] = state.newton_iters.numpy().mean()
+            host.refresh()
+            tips[:, k + 1] = tip_positions(host, hd)
+            elbow[:, k + 1] = host.q[:, 0]
+            step_iters[:, k] = host.newton_iters
             if bar is not None:
                 bar.update()
         wp.synchronize()
@@ -162,6 +198,7 @@ def run(model="FF", elements=None, dt=1e-2, t_end=DEFAULT_T_END, drive="rest-to-
     finally:
         if bar is not None:
             bar.close()
+    iters = step_iters.mean(axis=0)  # the mean over instances of integer counts: exact in any order
     t = np.arange(n_steps + 1) * dt
     j1 = builder.joints[hd.joint1]  # the driven joint: its angle is the drive law the kernel applied (Sec. 4.4)
     q1 = drive_law(j1.drive, j1.drive_params[0], t)[0]
@@ -183,6 +220,38 @@ def _resumed(path: Path, label, dt, rho_inf, drive, device) -> TwoLinkResult | N
     return res if same and len(res.t) == int(round(DEFAULT_T_END / dt)) + 1 else None
 
 
+# the kernel modules a two-link run launches, in the order flexwarp.compile_ahead builds them: the smallest first
+# (its thread builds the precompiled header that the other thread reuses), then the longest first
+RUN_KERNEL_MODULES = ("nodes", "linear_solvers", "joints", "generalized_alpha")
+FLEXIBLE_KERNEL_MODULES = ("beam_element",)
+
+
+def kernel_modules(labels) -> list[str]:
+    """The kernel modules (dotted names) that runs of the models `labels` launch; beam_element only where a
+    model has a flexible link."""
+    names = list(RUN_KERNEL_MODULES) if labels else []
+    if any("F" in parse_label(lab).kinds for lab in labels):
+        names += FLEXIBLE_KERNEL_MODULES
+    return [f"flexwarp.kernels.{n}" for n in names]
+
+
+def _compile_ahead(labels, device, threads):
+    """CompileAhead of the runs' kernel modules on a CPU device (elsewhere, or with nothing to run, one that does
+    nothing)."""
+    from flexwarp.compile_ahead import CompileAhead
+
+    on_cpu = wp.get_device(device).is_cpu
+    return CompileAhead(kernel_modules(labels) if on_cpu else [], device, threads)
+
+
+def _import_pyplot():
+    """The imports of flexwarp.plots.two_link_plots.plot_tips, done early."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+
+
 def study_row(h, label, res: TwoLinkResult) -> dict:
     """One line of the study table."""
     paper = PAPER_TABLE2.get((h, label))
@@ -194,24 +263,31 @@ def study_row(h, label, res: TwoLinkResult) -> dict:
 
 
 def study(steps=STUDY_STEPS, models=STUDY_MODELS, out_dir="results", device="cpu", rho_inf=DEFAULT_RHO_INF,
-          drive="rest-to-rest", progress=True, echo=print, resume=False):
+          drive="rest-to-rest", progress=True, echo=print, resume=False, compile_threads=None):
     """Runs the grid (one instance each, t_end = 2 pi s), writes the table (markdown), one npz per run and the
     Fig. 3-style tip plot into out_dir; returns (rows, table). resume: a run whose npz already exists with the
-    same settings is read instead of run again."""
+    same settings is read instead of run again. compile_threads: background threads that compile the kernel
+    modules of the runs ahead of their first launch on the CPU (flexwarp.compile_ahead; None: its default, 0:
+    none)."""
     from flexwarp.plots.two_link_plots import plot_tips, tip_plot_title
 
     out = Path(out_dir)
     check_writable(out / TABLE_NAME, "--out-dir")
     remove_stale_temps(out)
-    rows, fig_runs = [], {}
-    for h in steps:
-        for label in models:
-            label = str(parse_label(label))
-            path = out / run_file_name(label, h)
-            res = _resumed(path, label, h, rho_inf, drive, device) if resume else None
+    grid = [(h, str(parse_label(label))) for h in steps for label in models]
+
+    def resumed(h, label):
+        return _resumed(out / run_file_name(label, h), label, h, rho_inf, drive, device) if resume else None
+
+    with _compile_ahead([label for h, label in grid if resumed(h, label) is None], device, compile_threads):
+        if any(abs(h - FIGURE_STEP) < 1e-15 for h in steps):
+            _import_pyplot()  # while the kernels compile
+        rows, fig_runs = [], {}
+        for h, label in grid:
+            res = resumed(h, label)
             if res is None:
                 res = run(label, dt=h, drive=drive, rho_inf=rho_inf, device=device, progress=progress)
-                res.save(path)
+                res.save(out / run_file_name(label, h))
             rows.append(study_row(h, label, res))
             echo(format_row(rows[-1]))
             if abs(h - FIGURE_STEP) < 1e-15 and label in FIGURE_MODELS:
