@@ -75,11 +75,15 @@ def first(a: wp.array(dtype=int)):
 '''
 
 
-def run(cache, args, threads=None):
-    """(wall [s], CPU [s], {module: (ms, how)}) of one study subprocess."""
+def run(cache, args, threads=None, pycache=None):
+    """(wall [s], CPU [s], {module: (ms, how)}) of one study subprocess; pycache: a folder for Python's bytecode
+    cache (PYTHONPYCACHEPREFIX, PYTHONDONTWRITEBYTECODE unset), else the environment's setting."""
     import resource
 
     env = dict(os.environ)
+    if pycache is not None:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = pycache
     if threads is not None:
         env["FLEXWARP_COMPILE_THREADS"] = str(threads)
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -141,6 +145,9 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=OUT)
     p.add_argument("--study-args", default="--study --quiet", help="arguments of `flexwarp two-link`")
     p.add_argument("--repeat", type=int, default=2, help="rounds of (cold runs, warm run)")
+    p.add_argument("--pyc", action="store_true",
+                   help="also rounds with Python's bytecode cache filled (as after an ordinary install; this "
+                        "environment sets PYTHONDONTWRITEBYTECODE, so every run compiles flexwarp's Python source)")
     p.add_argument("--threads", "--precompile", default="",
                    help="comma list of background compile thread counts of the cold runs (default: "
                         "flexwarp.compile_ahead's default, and 0); entries pN (compiler processes, an older "
@@ -153,15 +160,23 @@ def main(argv=None) -> int:
     counts = [int(x) for x in a.threads.split(",") if x.strip().isdigit()] or [threads, 0]
     kinds = tuple((f"cold, {n} threads" if n else "cold, serial", n) for n in dict.fromkeys(counts + [0]))
     kinds += (("warm", threads),)
+    if a.pyc:
+        kinds += (("cold, bytecode cached", threads), ("warm, bytecode cached", threads))
     rows, res = [], {k: [] for k, _ in kinds}
     with tempfile.TemporaryDirectory() as tmp:
         warm_cache, first_dirs, mods = None, {}, {}
+        pyc = os.path.join(tmp, "pyc") if a.pyc else None
+        if pyc:  # fill the bytecode cache
+            subprocess.run([sys.executable, "-c", "import flexwarp.cli, flexwarp.studies.two_link, matplotlib.pyplot"],
+                           env={k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+                           | {"PYTHONPYCACHEPREFIX": pyc}, check=True, capture_output=True)
         for r in range(a.repeat):
-            for kind, n in kinds:
-                out_dir = os.path.join(tmp, f"res_{r}_{kind}")
-                cache = warm_cache if kind == "warm" else os.path.join(tmp, f"kernels_{r}_{n}")
+            for i, (kind, n) in enumerate(kinds):
+                out_dir = os.path.join(tmp, f"res_{r}_{i}")
+                cache = warm_cache if kind.startswith("warm") else os.path.join(tmp, f"kernels_{r}_{i}")
                 load = os.getloadavg()[0]
-                wall, cpu, m = run(cache, ["two-link", *a.study_args.split(), "--out-dir", out_dir], n)
+                wall, cpu, m = run(cache, ["two-link", *a.study_args.split(), "--out-dir", out_dir], n,
+                                   pyc if "bytecode" in kind else None)
                 warm_cache = warm_cache or cache
                 first_dirs.setdefault(kind, out_dir)
                 mods.setdefault(kind, m)

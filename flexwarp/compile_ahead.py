@@ -4,14 +4,15 @@ Warp compiles a kernel module on its first launch, on the launching thread. On t
 native compile in warp-clang, which runs with the GIL released, so another thread can simulate (or import) while it
 runs. CompileAhead(names, device, threads) loads the named modules, in that order, in `threads` background threads
 while the caller goes on. A launch on any other thread of a module that is still being compiled waits for it
-instead of compiling it a second time (a lock per module around its Module.load, removed by close()); a module
-that no thread has started yet is compiled by whoever needs it first. The code is Warp's ordinary build (same
+instead of compiling it a second time (a lock per module around its Module.load, removed by close()); one that no
+thread has started yet is moved to the front of the queue and waited for. The code is Warp's ordinary build (same
 options, same cache entries), so results are the same with and without it; a module that fails to build in the
 background is left to the first launch, which reports the error as it would without CompileAhead.
 
 Warp builds a clang precompiled header of its runtime headers on a thread's first CPU compile (about 1.5 s of CPU
 here) and keeps one per thread; the other threads here start after the first thread's first module and reuse its
-header, so a second thread costs no second header. Give the smallest module first.
+header, so more threads cost no more headers. Give the smallest module first. Modules not named are compiled on
+their first launch as usual.
 """
 from __future__ import annotations
 
@@ -26,14 +27,15 @@ THREADS_ENV = "FLEXWARP_COMPILE_THREADS"
 
 
 def default_threads() -> int:
-    """$FLEXWARP_COMPILE_THREADS if set, else 2 where there are at least 2 cores, else 0."""
+    """$FLEXWARP_COMPILE_THREADS if set, else one per core up to 4 where there are at least 2 cores, else 0."""
     text = os.environ.get(THREADS_ENV, "").strip()
     if text:
         try:
             return max(0, int(text))
         except ValueError:
             return 0
-    return 2 if (os.cpu_count() or 1) >= 2 else 0
+    cores = os.cpu_count() or 1
+    return min(cores, 4) if cores >= 2 else 0
 
 
 def _share_pch_dir(owner: int):

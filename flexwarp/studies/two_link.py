@@ -220,19 +220,16 @@ def _resumed(path: Path, label, dt, rho_inf, drive, device) -> TwoLinkResult | N
     return res if same and len(res.t) == int(round(DEFAULT_T_END / dt)) + 1 else None
 
 
-# the kernel modules a two-link run launches, in the order flexwarp.compile_ahead builds them: the smallest first
-# (its thread builds the precompiled header that the other thread reuses), then the longest first
-RUN_KERNEL_MODULES = ("nodes", "linear_solvers", "joints", "generalized_alpha")
-FLEXIBLE_KERNEL_MODULES = ("beam_element",)
+# the kernel modules a two-link run launches (beam_element: flexible links only), in the order flexwarp.compile_ahead
+# builds them: the smallest first (its thread builds the precompiled header that the others reuse), then an order
+# that, on two threads, has every module of the study at about the same time (bench/cold_start.py's account)
+KERNEL_MODULES = ("nodes", "linear_solvers", "joints", "beam_element", "generalized_alpha")
 
 
 def kernel_modules(labels) -> list[str]:
-    """The kernel modules (dotted names) that runs of the models `labels` launch; beam_element only where a
-    model has a flexible link."""
-    names = list(RUN_KERNEL_MODULES) if labels else []
-    if any("F" in parse_label(lab).kinds for lab in labels):
-        names += FLEXIBLE_KERNEL_MODULES
-    return [f"flexwarp.kernels.{n}" for n in names]
+    """The kernel modules (dotted names) that runs of the models `labels` launch."""
+    flexible = any("F" in parse_label(lab).kinds for lab in labels)
+    return [f"flexwarp.kernels.{n}" for n in KERNEL_MODULES if labels and (flexible or n != "beam_element")]
 
 
 def _compile_ahead(labels, device, threads):
