@@ -75,12 +75,14 @@ def first(a: wp.array(dtype=int)):
 '''
 
 
-def run(cache, args, threads=None, pycache=None):
+def run(cache, args, threads=None, pycache=None, source=None):
     """(wall [s], CPU [s], {module: (ms, how)}) of one study subprocess; pycache: a folder for Python's bytecode
     cache (PYTHONPYCACHEPREFIX, PYTHONDONTWRITEBYTECODE unset), else the environment's setting."""
     import resource
 
     env = dict(os.environ)
+    if source is not None:  # another checkout's flexwarp first on the path (its flexwarp/kernels -> ../kernels)
+        env["PYTHONPATH"] = os.pathsep.join([source] + [x for x in [env.get("PYTHONPATH")] if x])
     if pycache is not None:
         env.pop("PYTHONDONTWRITEBYTECODE", None)
         env["PYTHONPYCACHEPREFIX"] = pycache
@@ -148,6 +150,9 @@ def main(argv=None) -> int:
     p.add_argument("--pyc", action="store_true",
                    help="also rounds with Python's bytecode cache filled (as after an ordinary install; this "
                         "environment sets PYTHONDONTWRITEBYTECODE, so every run compiles flexwarp's Python source)")
+    p.add_argument("--baseline", metavar="DIR",
+                   help="also cold and warm rounds of the flexwarp in DIR (e.g. `git archive <commit>` unpacked, "
+                        "with a link DIR/flexwarp/kernels -> ../kernels), for before/after tables")
     p.add_argument("--threads", "--precompile", default="",
                    help="comma list of background compile thread counts of the cold runs (default: "
                         "flexwarp.compile_ahead's default, and 0); entries pN (compiler processes, an older "
@@ -162,9 +167,11 @@ def main(argv=None) -> int:
     kinds += (("warm", threads),)
     if a.pyc:
         kinds += (("cold, bytecode cached", threads), ("warm, bytecode cached", threads))
+    if a.baseline:
+        kinds = (("baseline cold", 0),) + kinds + (("baseline warm", 0),)
     rows, res = [], {k: [] for k, _ in kinds}
     with tempfile.TemporaryDirectory() as tmp:
-        warm_cache, first_dirs, mods = None, {}, {}
+        warm_cache, base_cache, first_dirs, mods = None, None, {}, {}
         pyc = os.path.join(tmp, "pyc") if a.pyc else None
         if pyc:  # fill the bytecode cache
             subprocess.run([sys.executable, "-c", "import flexwarp.cli, flexwarp.studies.two_link, matplotlib.pyplot"],
@@ -173,11 +180,15 @@ def main(argv=None) -> int:
         for r in range(a.repeat):
             for i, (kind, n) in enumerate(kinds):
                 out_dir = os.path.join(tmp, f"res_{r}_{i}")
-                cache = warm_cache if kind.startswith("warm") else os.path.join(tmp, f"kernels_{r}_{i}")
+                base = kind.startswith("baseline")
+                cache = (base_cache if base else warm_cache) if "warm" in kind else os.path.join(tmp, f"k{r}_{i}")
                 load = os.getloadavg()[0]
                 wall, cpu, m = run(cache, ["two-link", *a.study_args.split(), "--out-dir", out_dir], n,
-                                   pyc if "bytecode" in kind else None)
-                warm_cache = warm_cache or cache
+                                   pyc if "bytecode" in kind else None, a.baseline if base else None)
+                if base:
+                    base_cache = base_cache or cache
+                else:
+                    warm_cache = warm_cache or cache
                 first_dirs.setdefault(kind, out_dir)
                 mods.setdefault(kind, m)
                 res[kind].append((wall, cpu, load))
