@@ -125,3 +125,14 @@ def test_study_uses_it_and_gives_the_same_results(tmp_path, monkeypatch, device)
         for field in ("t", "tip", "q", "status", "fail_time", "newton_iters"):
             assert getattr(a, field).tobytes() == getattr(b, field).tobytes(), (lab, field)
     assert [r["iters"] for r in rows_on] == [r["iters"] for r in rows_off]
+
+
+def test_an_error_in_the_block_does_not_wait_and_leaves_warp_as_usual(fresh_modules):
+    mods = [fresh_modules(GOOD) for _ in range(2)]
+    with pytest.raises(ValueError):
+        with CompileAhead([m.__name__ for m in mods], "cpu", threads=1):
+            raise ValueError("stop")
+    assert all("load" not in wp.get_module(m.__name__).__dict__ for m in mods)
+    out = wp.zeros(3, dtype=wp.float64, device="cpu")
+    wp.launch(mods[1].fill, dim=3, outputs=[out], device="cpu")  # built here if the thread had not got to it
+    assert out.numpy()[2] != 0.0
