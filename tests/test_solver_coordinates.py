@@ -67,3 +67,18 @@ def test_flexible_scene_with_joint_coordinates_is_one_line(tmp_path, capsys):
     assert main(["run", str(path), "--t-end", "0.01", "--out", str(tmp_path / "x.npz")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "joint" in err[0], err
+
+
+def test_resumed_joint_run_agrees_with_the_uninterrupted_one(tmp_path):
+    """A scene run on joint coordinates, checkpointed at 0.2 s and resumed to 0.4 s, agrees with the uninterrupted
+    run to the Newton tolerance (not bit for bit: the iteration matrix JointCoordinates keeps between steps is not
+    in the checkpoint; scene_run's docstring says so) and ends at the same time and step count."""
+    path = str(_rigid_scene(tmp_path, "joint", 4e-3))
+    full = run_scene(path, t_end=0.4)
+    ck = str(tmp_path / "ck.npz")
+    run_scene(path, t_end=0.2, checkpoint=ck)
+    res = run_scene(path, t_end=0.4, resume=ck)
+    assert res.positions.shape == full.positions.shape and np.all(res.status == 0)
+    np.testing.assert_allclose(res.final_state["time"], full.final_state["time"], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(res.final_state["q"], full.final_state["q"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.positions, full.positions, rtol=0, atol=1e-9)

@@ -1,6 +1,8 @@
 """Runs a loaded scene: ``run_scene(scene, batch=...) -> RunResult`` steps `batch` copies, records the chosen
 frames, writes checkpoints and resumes from one bit for bit (the Newton workspace is rebuilt from the State at
-the start of each step, and `initialize` is not called again on resume).
+the start of each step, and `initialize` is not called again on resume). With [solver] coordinates = "joint" a
+resumed run agrees to the Newton tolerance, not bit for bit: JointCoordinates keeps its iteration matrix from step
+to step (formulation Sec. 15.3) and that matrix is not in the checkpoint.
 
 Ctrl-C during the stepping loop stops after the step in progress; with a checkpoint path the checkpoint is
 written there first, and RunInterrupted (a KeyboardInterrupt) says where it stopped.
@@ -244,7 +246,8 @@ def run_scene(scene, batch=1, device="cpu", dt=None, t_end=None, progress=False,
     scene: (builder, record_spec, solver_spec) from load_scene, or anything load_scene reads. dt, t_end override
     [solver]. checkpoint: path written at the end (and every `checkpoint_every` steps, and on Ctrl-C); resume: a
     checkpoint path to continue from (same scene and solver settings; dt, t_end and batch default to the
-    checkpoint's; the result matches the uninterrupted run bit for bit and holds the whole recording from t = 0)."""
+    checkpoint's; the result matches the uninterrupted run bit for bit (joint coordinates: to the Newton tolerance,
+    module docstring) and holds the whole recording from t = 0)."""
     import warp as wp
 
     from flexwarp.solver import make_solver
