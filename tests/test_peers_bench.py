@@ -42,6 +42,8 @@ def test_flexwarp_side_and_skip_lines_without_peers(tmp_path):
 
     if "coordinates" not in SolverOptions.__dataclass_fields__:
         assert "flexwarp variant 'joint': SolverOptions has no coordinates - skipped" in out
+    else:  # the joint-coordinate row is there (and checked against the ODE below like the others)
+        assert "flexwarp joint" in pend, sorted(pend)
     for r in pend.values():  # 20 steps at h = 1e-3 against the scipy ODE: second order, float64
         assert float(r[9]) < 1e-8, r
         assert float(r[5]) > 0
