@@ -92,7 +92,7 @@ def structured_factor(
     for k in range(n_node):
         i = elim_order[k]
         p = elim_parent[i]
-        ainv, ok = inverse6_swap(dg[i, b])  # inverse6 at compile-time indices (the same pivots and values)
+        ainv, ok = inverse6_swap(dg[i, b])  # inverse6 at compile-time indices (same values but in pivot ties)
         if ok == 0:
             status_out[b] = wp.static(Status.SINGULAR.value)
             return

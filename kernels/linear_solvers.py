@@ -275,9 +275,11 @@ def _swap_rows(a: mat66d, k: int, i: int):
 @wp.func
 def inverse6_swap(m: mat66d):
     """inverse6 with the partial pivot brought up by conditional exchanges of rows k and i as the column is
-    scanned: the same pivot (the first largest |a_ik|) and the same operations on every row as inverse6, but
-    every index is a compile-time constant once the loops are unrolled, so that both matrices can stay in
-    registers on a GPU (a swap with a runtime row index forces them into local memory); returns (inverse, ok)."""
+    scanned: the same pivot as inverse6 and so the same values, except where two rows below the diagonal tie for
+    the largest |a_ik| (the exchanges leave the rows in another order, so the first largest can be another row;
+    the inverse then differs at round-off); every index is a compile-time constant once the loops are unrolled, so
+    that both matrices can stay in registers on a GPU (a swap with a runtime row index forces them into local
+    memory); returns (inverse, ok)."""
     a = m
     inv = wp.identity(n=6, dtype=wp.float64)
     ok = int(1)

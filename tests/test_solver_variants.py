@@ -263,3 +263,19 @@ def test_deriv_apply_equals_matrix_form(rng, device):
     o = out.numpy()
     assert np.abs(o[:, 0]).max() > 0.1
     np.testing.assert_allclose(o[:, 1], o[:, 0], atol=1e-14 * np.abs(o[:, 0]).max(), rtol=0)
+
+
+def test_swap_inverse_in_a_pivot_tie(device):
+    """Where two rows below the diagonal tie for the largest |a_ik| (here in a later column), the conditional row
+    exchanges can pick the other row: inverse6_swap then differs from inverse6 at round-off only (bits differ, as
+    a NumPy emulation of both loops predicts), and both are numpy's inverse to 1e-13."""
+    m = np.array([[-1.0, -1.0, 3.0, 2.2, 3.1, 3.0], [-2.0, 1.1, 2.2, -0.9, 2.1, 0.0],
+                  [1.2, -3.0, 0.0, 0.1, 3.0, -2.0], [-1.9, 2.1, -3.0, 1.0, -2.9, -1.9],
+                  [2.0, 0.0, -2.9, 1.0, -2.0, 3.0], [2.2, -2.0, 1.2, 0.2, -3.0, -2.9]])
+    (ref, ok0), (swap, ok1), _ = _inverses(m[None], device)
+    want = np.linalg.inv(m)
+    assert ok0[0] == ok1[0] == 1
+    for inv in (ref[0], swap[0]):
+        assert np.abs(inv - want).max() < 1e-13 * np.abs(want).max()
+    if wp.get_device(device).is_cpu:  # the emulation's bits (no fused multiply-adds)
+        assert not np.array_equal(ref[0], swap[0])
