@@ -2,7 +2,7 @@
 nodes and joint multipliers, Sec. 2-5): skew joint axes (gyroscopic coupling), rotated bodies with full inertia
 tensors, a centre of mass off the node, every one-coordinate joint type and a weld, oblique gravity, a dead load,
 springs, dampers and applied joint forces. Both are second-order integrators of the same equations: their
-difference falls at order two."""
+difference in poses, coordinates, twists and accelerations (nodes and joints) falls at order two."""
 from __future__ import annotations
 
 import numpy as np
@@ -51,7 +51,9 @@ def run(coordinates, h, device, t_end=0.5):
     for _ in range(int(round(t_end / h))):
         sim.step(state)
     assert state.status.numpy()[0] == Status.OK
-    return state.pose.numpy()[0].copy(), state.q.numpy()[0].copy()
+    # poses, passive q; node twists and accelerations written back, joint rates and accelerations (State.v, vdot)
+    return [state.pose.numpy()[0].copy(), state.q.numpy()[0].copy(), state.v.numpy()[0].copy(),
+            state.vdot.numpy()[0].copy()]
 
 
 def test_spatial_tree_joint_and_nodal_coordinates_approach_one_motion(device):
@@ -59,7 +61,8 @@ def test_spatial_tree_joint_and_nodal_coordinates_approach_one_motion(device):
     assert model.n_jcoord == 4
     diffs = []
     for h in (0.01, 0.005):
-        pj, qj = run("joint", h, device)
-        pn, qn = run("nodal", h, device)
-        diffs.append(max(np.abs(pj - pn).max(), np.abs(qj - qn).max()))
-    assert diffs[1] < 1e-3 and 3.0 < diffs[0] / diffs[1] < 5.5, diffs
+        joint, nodal = run("joint", h, device), run("nodal", h, device)
+        diffs.append([np.abs(a - b).max() for a, b in zip(joint, nodal)])
+    diffs = np.array(diffs)  # (h, quantity): measured 3e-4, 4e-4, 3e-3, 2e-2 at h = 0.01 (|vdot| up to 11)
+    assert np.all(diffs[1] < [1e-3, 1e-3, 1e-2, 1e-2]), diffs
+    assert np.all((3.0 < diffs[0] / diffs[1]) & (diffs[0] / diffs[1] < 5.5)), diffs
