@@ -21,6 +21,7 @@ One file, one job:
   generalized_alpha   step kernels of the Lie-group generalized-alpha method (Sec. 5.2)
   statics             static Newton update and held coordinates
   contact             penalty contact with static obstacles, friction, their tangents (Sec. 13)
+  rigid_tree_step     joint-coordinate step of rigid trees: RNEA, CRBA, Newton in one kernel (Sec. 15)
 
 Every assembly kernel covers the whole batch: dim = (items, batch), so that neighbouring threads are instances.
 The iteration matrix is stored by blocks, batch-last: node diagonal blocks `diag` (nn, B) 6x6, element
