@@ -5,9 +5,11 @@ every joint; the residual at random states, the motion (scipy, order 2 in h) and
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 from flexwarp.builder import SceneBuilder
+from flexwarp.errors import InputError
 from flexwarp.finalize import finalize_batch
 from flexwarp.kernels.codes import Status
 from flexwarp.solver import SolverOptions
@@ -136,3 +138,38 @@ def test_batch_instances_equal_their_single_runs(device):
     for b, p in enumerate(ps):
         q_one, _ = _run([builder(p)], device, 0.01, t_end=0.2)
         np.testing.assert_array_equal(q_batch[b], q_one[0])
+
+
+def _hanging_chain(n_links):
+    b = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+    prev = None
+    for k in range(n_links):
+        node = b.add_body(1.0, [0.1, 0.1, 0.1], position=(k + 0.5, 0, 0))
+        b.add_joint("revolute", prev, node, position=(k, 0, 0))
+        prev = node
+    return b
+
+
+def test_more_refusals_are_one_line(device):
+    """Scenes the joint-coordinate solver does not take, each refused by one InputError line naming why: too many
+    coordinates, a body hanging from nothing, joints that close on themselves away from the ground, a contact pair
+    on a rigid body, a two-coordinate joint."""
+    b9 = _hanging_chain(9)
+    free = _hanging_chain(1)
+    free.add_body(1.0, [0.1, 0.1, 0.1], position=(3.0, 0, 0))
+    cycle = SceneBuilder()
+    n1 = cycle.add_body(1.0, [1, 1, 1], position=(1, 0, 0))
+    n2 = cycle.add_body(1.0, [1, 1, 1], position=(2, 0, 0))
+    cycle.add_joint("revolute", n1, n2, position=(1.5, 0, 0))
+    cycle.add_joint("revolute", n2, n1, position=(1.5, 0, 0))
+    contact = _hanging_chain(2)
+    contact.add_contact(1, contact.add_ground(point=(0, 0, -1.0)), stiffness=1e4, radius=0.1)
+    cyl = SceneBuilder()
+    cyl.add_joint("cylindrical", None, cyl.add_body(1.0, [1, 1, 1], position=(1, 0, 0)), position=(0, 0, 0))
+    for builder, why in ((b9, "at most 8 passive coordinates"), (free, "node 1 is not the child of a joint"),
+                         (cycle, "loop that does not reach the ground"), (contact, "contact pair"),
+                         (cyl, "joint 0 is cylindrical")):
+        model, _ = builder.finalize(batch=1, device=device)
+        with pytest.raises(InputError, match=why) as e:
+            JointCoordinates(model, SolverOptions(dt=1e-2))
+        assert "\n" not in str(e.value)
