@@ -85,7 +85,7 @@ def variant_modules():
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--arch", type=int, default=90, help="CUDA compute capability (90 = H100)")
-    p.add_argument("--modules", default=",".join(MODULES), help="flexwarp.kernels modules")
+    p.add_argument("--modules", default=",".join(MODULES), help="flexwarp.kernels modules (short names)")
     p.add_argument("--no-variants", action="store_true", help="leave out the issue-16 variant modules")
     p.add_argument("--out", help="markdown table to write")
     a = p.parse_args(argv)
@@ -93,7 +93,12 @@ def main(argv=None):
         check_writable(a.out, "--out")
     wp.init()
     lines = []
-    mods = [(name, importlib.import_module(f"flexwarp.kernels.{name}")) for name in a.modules.split(",")]
+    mods = []
+    for name in a.modules.split(","):
+        try:
+            mods.append((name, importlib.import_module(f"flexwarp.kernels.{name}")))
+        except ModuleNotFoundError:
+            p.error(f"--modules: no module flexwarp.kernels.{name} (give names such as nodes,joints)")
     if not a.no_variants:
         mods += variant_modules()
     with tempfile.TemporaryDirectory() as tmp:
