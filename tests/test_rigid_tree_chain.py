@@ -13,7 +13,7 @@ from flexwarp.errors import InputError
 from flexwarp.finalize import finalize_batch
 from flexwarp.kernels.codes import Status
 from flexwarp.solver import SolverOptions
-from flexwarp.solver.rigid_tree import JointCoordinates
+from flexwarp.solver.rigid_tree import JointCoordinates, make_solver
 
 GRAV = np.array([2.0, -9.81])  # in-plane gravity [m/s^2] (x, y)
 LOAD_F, LOAD_N, LOAD_FACTOR = np.array([0.4, -0.9]), 0.25, 0.7  # dead load on body 3 [N, N m], its factor
@@ -173,3 +173,35 @@ def test_more_refusals_are_one_line(device):
         with pytest.raises(InputError, match=why) as e:
             JointCoordinates(model, SolverOptions(dt=1e-2))
         assert "\n" not in str(e.value)
+
+
+def test_node_twists_that_are_not_joint_rates_are_refused(device):
+    """A body given a spin by SceneBuilder.set_rotation_about (node twists only, joint rate 0) moves in the nodal
+    formulation but would stand still on joint coordinates: initialize refuses it in one line and leaves the State
+    as it was; the same spin given as the joint's initial_rate runs, and both formulations then agree."""
+    def spun(as_rate):
+        b = SceneBuilder(gravity=(0.0, 0.0, 0.0))
+        n = b.add_body(1.0, [0.1, 0.1, 0.1], position=(1.0, 0, 0))
+        b.add_joint("revolute", None, n, position=(0, 0, 0), axis=(0, 0, 1), initial_rate=2.0 if as_rate else None)
+        if not as_rate:
+            b.set_rotation_about((0.0, 0.0, 2.0), nodes=[n])
+        return b.finalize(batch=2, device=device)
+
+    model, state = spun(False)
+    before = state.to_numpy()
+    with pytest.raises(InputError, match="initial twist of node 0") as e:
+        JointCoordinates(model, SolverOptions(dt=0.01)).initialize(state)
+    assert "\n" not in str(e.value)
+    for key, val in state.to_numpy().items():
+        np.testing.assert_array_equal(val, before[key])
+    angles = {}
+    for coords, as_rate in (("joint", True), ("nodal", False)):
+        model, state = spun(as_rate)
+        sim = make_solver(model, SolverOptions(dt=0.01), coordinates=coords)
+        sim.initialize(state)
+        for _ in range(10):
+            sim.step(state)
+        pose = state.pose.numpy()[0, 0]
+        angles[coords] = np.arctan2(pose[1, 3], pose[0, 3])
+    np.testing.assert_allclose(angles["joint"], 0.2, rtol=1e-12)  # free spin at 2 rad/s for 0.1 s
+    np.testing.assert_allclose(angles["nodal"], 0.2, rtol=1e-9)

@@ -144,8 +144,26 @@ class JointCoordinates:
 
     def initialize(self, state: State):
         """Node poses and twists from the joint coordinates (passive: State.q and the joint entries of State.v;
-        prescribed: their law at State.time), consistent accelerations M qddot_0 = -r(q_0, qdot_0, 0), a_0 = qddot_0."""
+        prescribed: their law at State.time), consistent accelerations M qddot_0 = -r(q_0, qdot_0, 0), a_0 = qddot_0.
+        Node twists given in the State (SceneBuilder.set_velocity, set_rotation_about) that are not those of the
+        joint rates are refused in one line, the State left as it was (the joint rates are the unknowns here; the
+        nodal formulation would move the bodies with those twists)."""
+        nv = 6 * self.model.n_node
+        given = state.v.numpy()[:, :nv]
+        saved = state.to_numpy() if np.any(given) else None
         self._launch(state, True)
+        if saved is None:
+            return
+        made = state.v.numpy()[:, :nv]
+        err = np.abs(made - saved["v"][:, :nv]).max(axis=1)
+        bad = np.flatnonzero(err > 1e-9 * (1.0 + np.abs(saved["v"][:, :nv]).max(axis=1)))
+        if bad.size:
+            state.from_numpy(saved)
+            b = int(bad[0])
+            node = int(np.argmax(np.abs(made[b] - saved["v"][b, :nv]).reshape(-1, 6).max(axis=1)))
+            raise InputError(f"coordinates='joint': the initial twist of node {node} (instance {b}) is not that of "
+                             f"the joint rates (differs by {err[b]:.3g}); give the motion as joint rates "
+                             "(add_joint(initial_rate=...) or the joint entries of State.v)")
 
     def step(self, state: State):
         """Advances every non-frozen instance by dt, in place: one kernel launch."""
