@@ -22,6 +22,8 @@ import threading
 
 import warp as wp
 
+from flexwarp.errors import InputError
+
 THREADS_ENV = "FLEXWARP_COMPILE_THREADS"
 """Environment variable: background compile threads (0: none, compile on first launch as Warp does)."""
 
@@ -31,9 +33,12 @@ def default_threads() -> int:
     text = os.environ.get(THREADS_ENV, "").strip()
     if text:
         try:
-            return max(0, int(text))
+            value = int(text)
         except ValueError:
-            return 0
+            value = -1
+        if value < 0:
+            raise InputError(f"{THREADS_ENV}: expected an integer >= 0, got {text!r}")
+        return value
     cores = os.cpu_count() or 1
     return min(cores, 4) if cores >= 2 else 0
 

@@ -136,3 +136,16 @@ def test_an_error_in_the_block_does_not_wait_and_leaves_warp_as_usual(fresh_modu
     out = wp.zeros(3, dtype=wp.float64, device="cpu")
     wp.launch(mods[1].fill, dim=3, outputs=[out], device="cpu")  # built here if the thread had not got to it
     assert out.numpy()[2] != 0.0
+
+
+@pytest.mark.parametrize("text,expect", [("3", 3), ("0", 0), (" 2 ", 2), ("two", None), ("-1", None), ("1.5", None)])
+def test_compile_threads_variable_is_checked(monkeypatch, text, expect):
+    from flexwarp.compile_ahead import THREADS_ENV, default_threads
+    from flexwarp.errors import InputError
+
+    monkeypatch.setenv(THREADS_ENV, text)
+    if expect is None:
+        with pytest.raises(InputError, match=f"^{THREADS_ENV}: expected an integer >= 0, got "):
+            default_threads()
+    else:
+        assert default_threads() == expect

@@ -96,7 +96,7 @@ def _prepare_structured(model: Model, ws: Workspace, method: str) -> str:
     plan = elimination_plan(model)
     if plan is None:
         if method == "structured" or method in linear_solvers.STRUCTURED_VARIANTS:
-            raise InputError("linear_solver 'structured' needs beam elements without cycles; use 'dense'")
+            raise InputError(f"linear_solver {method!r} needs beam elements without cycles; use 'dense'")
         return "dense"
     dev = model.device
     ws.plan = {k: wp.array(v.astype(np.int32), dtype=int, device=dev) for k, v in plan.items()}
