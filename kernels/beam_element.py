@@ -148,7 +148,7 @@ def beam_elements_cols(
             for c6 in range(6):  # d0[rest_comp[s]] += du at compile-time indices
                 if c6 == rest_comp[s]:
                     d0[c6] = d0[c6] + du
-    d = lie.se3_log_static(lie.se3_inv(pose_in[b, na]) * pose_in[b, nb])
+    d = lie.se3_log(lie.se3_inv(pose_in[b, na]) * pose_in[b, nb])
     f = kcs * ((d - d0) / length)
     p2 = d[3] * d[3] + d[4] * d[4] + d[5] * d[5]
     c = lie.coef_c(p2)

@@ -229,7 +229,8 @@ def so3_exp(w: wp.vec3d):
 
 @wp.func
 def so3_log(r: wp.mat33d):
-    """Rotation vector of r; robust up to and including phi = pi (Sec. 1.3)."""
+    """Rotation vector of r; robust up to and including phi = pi (Sec. 1.3). The large-angle axis column is picked
+    by branches, not by a runtime index (which would put the matrix in local memory on a GPU)."""
     s = HALF * unskew(r - wp.transpose(r))
     cphi = wp.clamp(HALF * (r[0, 0] + r[1, 1] + r[2, 2] - ONE), -ONE, ONE)
     sn = wp.length(s)
@@ -238,15 +239,15 @@ def so3_log(r: wp.mat33d):
         return (ONE + phi * phi / f64(6.0)) * s
     if phi < f64(1.5):
         return (phi / sn) * s
-    # large angle: axis from the symmetric part, a a^T = (sym(R) - cos I)/(1 - cos)
+    # large angle: axis from the symmetric part, a a^T = (sym(R) - cos I)/(1 - cos), its largest diagonal column
     sym = HALF * (r + wp.transpose(r))
-    k = int(0)
-    if sym[1, 1] > sym[k, k]:
-        k = 1
-    if sym[2, 2] > sym[k, k]:
-        k = 2
-    col = wp.vec3d(sym[0, k], sym[1, k], sym[2, k])
-    col[k] = col[k] - cphi
+    col = wp.vec3d(sym[0, 0] - cphi, sym[1, 0], sym[2, 0])
+    if sym[1, 1] > sym[0, 0]:
+        col = wp.vec3d(sym[0, 1], sym[1, 1] - cphi, sym[2, 1])
+        if sym[2, 2] > sym[1, 1]:
+            col = wp.vec3d(sym[0, 2], sym[1, 2], sym[2, 2] - cphi)
+    elif sym[2, 2] > sym[0, 0]:
+        col = wp.vec3d(sym[0, 2], sym[1, 2], sym[2, 2] - cphi)
     axis = wp.normalize(col)
     if wp.dot(axis, s) < ZERO:
         axis = -axis
@@ -401,41 +402,7 @@ def se3_tan_inv_t_deriv_c(x: vec6d, f: vec6d, c: wp.float64, a2: wp.float64, da2
     return blocks66(wp.mat33d(), d01, d10, d11)
 
 
-# ---- issue 16: so3_log / se3_log with compile-time indices only (the large-angle axis column is picked by
-# branches, not by a runtime index, which would put the matrix in local memory on a GPU); the same values ----
-@wp.func
-def so3_log_static(r: wp.mat33d):
-    """so3_log (Sec. 1.3) with the symmetric part's largest diagonal column chosen by branches."""
-    s = HALF * unskew(r - wp.transpose(r))
-    cphi = wp.clamp(HALF * (r[0, 0] + r[1, 1] + r[2, 2] - ONE), -ONE, ONE)
-    sn = wp.length(s)
-    phi = wp.atan2(sn, cphi)
-    if phi < f64(1.0e-4):
-        return (ONE + phi * phi / f64(6.0)) * s
-    if phi < f64(1.5):
-        return (phi / sn) * s
-    sym = HALF * (r + wp.transpose(r))
-    col = wp.vec3d(sym[0, 0] - cphi, sym[1, 0], sym[2, 0])  # k = 0, then k = 1 or 2 as in so3_log
-    if sym[1, 1] > sym[0, 0]:
-        col = wp.vec3d(sym[0, 1], sym[1, 1] - cphi, sym[2, 1])
-        if sym[2, 2] > sym[1, 1]:
-            col = wp.vec3d(sym[0, 2], sym[1, 2], sym[2, 2] - cphi)
-    elif sym[2, 2] > sym[0, 0]:
-        col = wp.vec3d(sym[0, 2], sym[1, 2], sym[2, 2] - cphi)
-    axis = wp.normalize(col)
-    if wp.dot(axis, s) < ZERO:
-        axis = -axis
-    return phi * axis
-
-
-@wp.func
-def se3_log_static(h: wp.mat44d):
-    """se3_log with so3_log_static."""
-    w = so3_log_static(rot(h))
-    u = wp.transpose(so3_tan_inv(w)) * pos(h)
-    return twist(u, w)
-
-
+# ---- issue 16: D(x, f) applied to a vector with vector operations only (no 6x6 D held; beam_elements_cols) ----
 @wp.func
 def _g_helper_apply(w: wp.vec3d, v: wp.vec3d, y: wp.vec3d, c: wp.float64, a2: wp.float64):
     """_g_helper(w, v, c, a2) y with vector operations only."""

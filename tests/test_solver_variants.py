@@ -219,14 +219,14 @@ def test_element_kernel_columns_two_link_run(device):
 
 
 @wp.kernel
-def _logs(r: wp.array(dtype=wp.mat33d), out: wp.array2d(dtype=wp.vec3d)):
+def _logs(r: wp.array(dtype=wp.mat33d), out: wp.array(dtype=wp.vec3d)):
     i = wp.tid()
-    out[i, 0] = lie.so3_log(r[i])
-    out[i, 1] = lie.so3_log_static(r[i])
+    out[i] = lie.so3_log(r[i])
 
 
-def test_so3_log_static_equals_so3_log(rng, device):
-    """Every branch (small, moderate, large angles up to pi, each axis the largest): bitwise the same."""
+def test_so3_log_every_branch(rng, device):
+    """so3_log's branch-picked large-angle axis (compile-time indices) on every branch (small, moderate, large angles
+    up to pi, each axis the largest) against the rotation vector the rotations were made from (at pi: up to sign)."""
     axes = rng.normal(size=(60, 3))
     axes[:3] = np.eye(3)
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
@@ -234,12 +234,12 @@ def test_so3_log_static_equals_so3_log(rng, device):
                           rng.uniform(0, 1e-4, 5)])
     rots = np.array([se3np.exp(np.r_[0, 0, 0, a * p])[:3, :3] for a, p in zip(axes, phi)])
     r = wp.array(rots, dtype=wp.mat33d, device=device)
-    out = wp.zeros((60, 2), dtype=wp.vec3d, device=device)
+    out = wp.zeros(60, dtype=wp.vec3d, device=device)
     wp.launch(_logs, dim=60, inputs=[r], outputs=[out], device=device)
     o = out.numpy()
-    np.testing.assert_array_equal(o[:, 1], o[:, 0])
-    np.testing.assert_allclose(np.abs(o[3:, 0] @ np.ones(3)), np.abs((axes * phi[:, None])[3:] @ np.ones(3)),
-                               atol=1e-9)
+    exact = axes * phi[:, None]
+    np.testing.assert_allclose(np.abs(o[:3]), np.abs(exact[:3]), atol=1e-9)
+    np.testing.assert_allclose(o[3:], exact[3:], atol=1e-9)
 
 
 @wp.kernel
