@@ -1,13 +1,13 @@
 """Rigid double pendulum: flexwarp's nodal (RR-style) and joint-coordinate solvers against Newton 1.8's Featherstone
 and XPBD solvers, world-steps per second at equal batch on one device, and the tip error of each against a scipy
-reference (the Lagrange equations, DOP853, rtol 1e-11) at t_end.
+reference at t_end.
 
-The pendulum: two rigid links (masses 1.3, 0.7 kg; lengths 0.9, 0.6 m; COMs at mid-length; inertias 0.05, 0.02
-kg m^2 about the joint axis), joints about -y, gravity -z, released at rest from the horizontal. Newton's part skips
-itself with a line when `newton` is not installed (nothing is installed at run time). On the CPU every Warp launch
-runs on one thread, so the CPU rows are one-core numbers for every code. Compile/capture time (the warm-up steps)
-is reported apart from the steady state; the steady state is timed by wall clock and by process CPU time (the
-machine may be shared: the 1-minute load average is printed).
+The pendulum is bench/peers_pendulum.py's (the same as bench/peers_gpu.py's case 1): flexwarp's two RR links (rigid
+aluminium tubes, 1.5 m), joints about z, gravity (0, -9.81, 0), released at rest from the horizontal; reference its
+ODE by scipy's DOP853 at rtol 1e-12. Newton's part skips itself with a line when `newton` is not installed (nothing is
+installed at run time). On the CPU every Warp launch runs on one thread, so the CPU rows are one-core numbers for
+every code. Compile/capture time (the warm-up steps) is reported apart from the steady state; the steady state is
+timed by wall clock and by process CPU time (the machine may be shared: the 1-minute load average is printed).
 
   python bench/rigid_vs_featherstone.py --device cpu --batches 64,1024
 """
@@ -20,47 +20,14 @@ import time
 
 import numpy as np
 import warp as wp
-from scipy.integrate import solve_ivp
 
 import flexwarp  # noqa: F401  (sets the Warp log level)
-from flexwarp.builder import SceneBuilder
 from flexwarp.provenance import device_name, git_commit
 from flexwarp.solver import SolverOptions
 from flexwarp.solver.rigid_tree import make_solver
 
-G = 9.81
-M1, M2, L1, L2, J1, J2 = 1.3, 0.7, 0.9, 0.6, 0.05, 0.02
-JX = 1e-3  # inertia about the link axis [kg m^2]
-
-
-def reference_tip(t_end):
-    """Tip of link 2 at t_end from the double pendulum's Lagrange equations (angles from +x toward +z)."""
-    a1, a2 = L1 / 2, L2 / 2
-
-    def rhs(_, y):
-        q, qd = y[:2], y[2:]
-        c2, s2 = np.cos(q[1]), np.sin(q[1])
-        m11 = J1 + M1 * a1**2 + J2 + M2 * (L1**2 + a2**2 + 2 * L1 * a2 * c2)
-        m12 = J2 + M2 * (a2**2 + L1 * a2 * c2)
-        m22 = J2 + M2 * a2**2
-        h = M2 * L1 * a2 * s2
-        c = np.array([-h * (2 * qd[0] * qd[1] + qd[1] ** 2), h * qd[0] ** 2])
-        g = np.array([M1 * G * a1 * np.cos(q[0]) + M2 * G * (L1 * np.cos(q[0]) + a2 * np.cos(q[0] + q[1])),
-                      M2 * G * a2 * np.cos(q[0] + q[1])])
-        return np.concatenate([qd, np.linalg.solve([[m11, m12], [m12, m22]], -c - g)])
-
-    y = solve_ivp(rhs, (0, t_end), [0, 0, 0, 0], method="DOP853", rtol=1e-11, atol=1e-12).y[:, -1]
-    q1, q12 = y[0], y[0] + y[1]
-    return np.array([L1 * np.cos(q1) + L2 * np.cos(q12), 0.0, L1 * np.sin(q1) + L2 * np.sin(q12)])
-
-
-def flexwarp_pendulum(batch, device):
-    b = SceneBuilder(gravity=(0.0, 0.0, -G))
-    n1 = b.add_body(M1, [JX, J1, J1], position=(L1 / 2, 0, 0))
-    n2 = b.add_body(M2, [JX, J2, J2], position=(L1 + L2 / 2, 0, 0))
-    b.add_joint("revolute", None, n1, position=(0, 0, 0), axis=(0, -1, 0))
-    b.add_joint("revolute", n1, n2, position=(L1, 0, 0), axis=(0, -1, 0))
-    return b.finalize(batch=batch, device=device)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import peers_pendulum as pend  # noqa: E402  (the pendulum, its Newton model and its scipy reference)
 
 
 def timed(step, n_warm, n_steps, device):
@@ -78,15 +45,16 @@ def timed(step, n_warm, n_steps, device):
 
 
 def run_flexwarp(coordinates, batch, a):
-    model, state = flexwarp_pendulum(batch, a.device)
+    builder, tip_node, tip_off = pend.flexwarp_builder()
+    model, state = builder.finalize(batch=batch, device=a.device)
     sim = make_solver(model, SolverOptions(dt=a.dt, rho_inf=a.rho_inf), coordinates=coordinates)
     n_total = int(round(a.t_end / a.dt))
     t0 = time.perf_counter()
     sim.initialize(state)
     init = time.perf_counter() - t0
     warm, wall, cpu = timed(lambda: sim.step(state), a.warm, n_total - a.warm, a.device)
-    pose = state.pose.numpy()[:, 1]
-    tip = pose[:, :3, 3] + pose[:, :3, :3] @ np.array([L2 / 2, 0, 0])
+    pose = state.pose.numpy()[:, tip_node]
+    tip = pose[:, :3, 3] + pose[:, :3, :3] @ tip_off
     ok = int((state.status.numpy() == 0).sum())
     label = "flexwarp RR nodal (SE(3) nodes + multipliers)" if coordinates == "nodal" else \
         "flexwarp RR joint coordinates"
@@ -95,26 +63,8 @@ def run_flexwarp(coordinates, batch, a):
                 steps=n_total - a.warm, tip=tip)
 
 
-def newton_pendulum(newton, batch, device):
-    pb = newton.ModelBuilder()
-    links = []
-    for m, j, x in ((M1, J1, L1 / 2), (M2, J2, L1 + L2 / 2)):
-        links.append(pb.add_link(xform=wp.transform(wp.vec3(x, 0.0, 0.0), wp.quat_identity()), mass=m,
-                                 inertia=wp.mat33(JX, 0, 0, 0, j, 0, 0, 0, j)))
-    axis = wp.vec3(0.0, -1.0, 0.0)
-    j0 = pb.add_joint_revolute(-1, links[0], axis=axis, parent_xform=wp.transform_identity(),
-                               child_xform=wp.transform(wp.vec3(-L1 / 2, 0.0, 0.0), wp.quat_identity()))
-    j1 = pb.add_joint_revolute(links[0], links[1], axis=axis,
-                               parent_xform=wp.transform(wp.vec3(L1 / 2, 0.0, 0.0), wp.quat_identity()),
-                               child_xform=wp.transform(wp.vec3(-L2 / 2, 0.0, 0.0), wp.quat_identity()))
-    pb.add_articulation([j0, j1])
-    b = newton.ModelBuilder()
-    b.replicate(pb, batch)
-    return b.finalize(device=device)
-
-
 def run_newton(newton, kind, batch, a):
-    model = newton_pendulum(newton, batch, a.device)
+    model, length = pend.cached_newton_model(newton, wp, batch, a.device)
     if kind == "featherstone":
         solver = newton.solvers.SolverFeatherstone(model, angular_damping=0.0)
         settings = "semi-implicit, float32, angular_damping 0"
@@ -142,16 +92,10 @@ def run_newton(newton, kind, batch, a):
     first = time.perf_counter() - t0
     warm, wall, cpu = timed(step, max(a.warm // 2 - 2, 0), n_total - max(a.warm // 2, 2), a.device)
     bq = s[0].body_q.numpy().reshape(batch, 2, 7)[:, 1]
-    tip = np.array([p + _quat_rotate(qt, np.array([L2 / 2, 0, 0])) for p, qt in zip(bq[:, :3], bq[:, 3:])])
+    tip = pend._transform_point(bq.astype(np.float64), (length / 2, 0.0, 0.0))
     name = "Newton 1.8 SolverFeatherstone" if kind == "featherstone" else "Newton 1.8 SolverXPBD"
     return dict(code=name, settings=settings, warm=first + warm, wall=wall, cpu=cpu,
                 steps=2 * (n_total - max(a.warm // 2, 2)), tip=tip)
-
-
-def _quat_rotate(q, v):
-    """Rotates v by the unit quaternion q = (x, y, z, w) (Warp's order)."""
-    u, w = q[:3], q[3]
-    return v + 2 * np.cross(u, np.cross(u, v) + w * v)
 
 
 def parse_args(argv):
@@ -170,7 +114,7 @@ def parse_args(argv):
 def main(argv=None):
     a = parse_args(argv)
     wp.init()
-    ref = reference_tip(a.t_end)
+    ref = pend.reference_tip(a.t_end)
     try:
         import newton
     except ImportError:
