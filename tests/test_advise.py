@@ -107,6 +107,20 @@ def test_command_line(cache_path, capsys, device):
     assert "No candidate meets" in capsys.readouterr().out
 
 
+def test_command_line_batch_keeps_errors_and_keys_costs_by_batch(cache_path, capsys, device):
+    """--batch B runs B identical instances: the errors equal the batch-1 run's, the cost is cached apart."""
+    args = ["--tolerance", "0.01", "--t-end", str(T_END), "--models", "FF2", "--steps", "1e-2", "--rho-inf", "0.5",
+            "--reference", "FF5:1e-3:lumped", "--cache", cache_path, "--quiet", "--device", device]
+    assert cli.main(["advise"] + args) == 0
+    assert cli.main(["advise"] + args + ["--batch", "3"]) == 0
+    runs = advise_runs.Cache(cache_path).data["runs"]
+    one = [e for k, e in runs.items() if k.startswith("FF2|lumped|dt=0.01|") and "|batch=1|" in k]
+    three = [e for k, e in runs.items() if k.startswith("FF2|lumped|dt=0.01|") and "|batch=3|" in k]
+    assert len(one) == 1 and len(three) == 1, list(runs)
+    assert three[0]["errors"] == pytest.approx(one[0]["errors"], rel=1e-12, abs=1e-15)
+    assert "batch 3" in capsys.readouterr().out
+
+
 def test_labels_are_read_by_the_one_parser():
     assert adv.Candidate("FF", 5).label == "FF5" and adv.Candidate("RR", 3).label == "RR"
     assert adv.Candidate.of_label("fr2", 1e-2) == adv.Candidate("FR", 2, 1e-2)
@@ -121,6 +135,8 @@ def test_labels_are_read_by_the_one_parser():
     (["--tolerance", "0.01", "--steps", "1e-2,x"], "--steps must be a number, got 'x'"),
     (["--tolerance", "0.01", "--quantity", "speed"], "argument --quantity: invalid choice: 'speed'"),
     ([], "the following arguments are required: --tolerance"),
+    (["--tolerance", "0.01", "--batch", "0"], "argument --batch: expected an integer >= 1, got '0'"),
+    (["--tolerance", "0.01", "--workers", "x"], "argument --workers: expected an integer, got 'x'"),
 ])
 def test_bad_command_line_is_one_line_and_exit_2(argv, message, cache_path, capsys):
     assert cli.main(["advise", "--cache", cache_path] + argv) == cli.EXIT_INPUT

@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 
 from flexwarp.cli import EXIT_FAILED, EXIT_OK
+from flexwarp.cli.arg_types import positive_int
 from flexwarp.errors import InputError
 from flexwarp.io.devices import check_device
 
@@ -14,6 +15,7 @@ a converged reference meets a tolerance, from measured runs kept in a JSON cache
 missing; an interrupted one keeps what it measured).
 
   flexwarp advise --tolerance 0.005 --t-end 1 --models RR,FF,FF2 --steps 1e-2,1e-3
+  flexwarp advise --tolerance 0.005 --device cuda:0 --batch 16384   # costs of the GPU at a large batch
 
 Exit codes: 0 a model meets the tolerance, 3 none does (the most accurate is named), 2 bad input, 130 interrupted."""
 
@@ -42,7 +44,13 @@ def add_arguments(p):
     p.add_argument("--check-reference", action="store_true", help="also measure the reference's own convergence")
     p.add_argument("--cache", default=default_cache_path(),
                    help="JSON cache of the measured runs ($FLEXWARP_CACHE sets its folder)")
-    p.add_argument("--device", default="cpu", help="Warp device: cpu, cuda:0, ...")
+    p.add_argument("--device", default="cpu", help="Warp device: cpu, cuda:0, ... (costs are measured and cached per "
+                   "device and batch; errors do not depend on either)")
+    p.add_argument("--batch", type=positive_int, default=1,
+                   help="identical instances per candidate run; cost = wall time / batch (use a large batch on a GPU)")
+    p.add_argument("--workers", type=positive_int, default=1,
+                   help="run the reference and its convergence checks (--check-reference) in N processes at once "
+                        "when they are not cached yet; the candidates' runs stay sequential (their cost is compared)")
     p.add_argument("--refresh", action="store_true", help="re-run candidates even if cached")
     p.add_argument("--table", action="store_true", help="print every candidate")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -85,9 +93,9 @@ def run(args) -> int:
     echo = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     cache = Cache(cache_path)
     if args.check_reference:
-        check_reference(ref, args.t_end, cache, device=args.device, echo=echo)
+        check_reference(ref, args.t_end, cache, device=args.device, echo=echo, workers=args.workers)
     adv = advise(args.quantity, args.tolerance, args.t_end, cands, ref, cache, device=args.device,
-                 refresh=args.refresh, echo=echo)
+                 batch=args.batch, refresh=args.refresh, echo=echo)
     if args.table:
         print(format_table(adv))
     print(adv.explanation)
