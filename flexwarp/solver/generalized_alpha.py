@@ -38,6 +38,7 @@ class GeneralizedAlpha:
         self.options = options
         warn_undamped_constraints(options, model.n_joint)  # issue 17
         self.ws = Workspace(model)
+        self.ws.inertia_tangent = options.inertia_tangent  # issue 16 item 6: newton_system.INERTIA_KERNELS
         self.am, self.af, self.gamma, self.beta = alpha_coefficients(options.rho_inf)
         h = options.dt
         self.beta_p = (1 - self.am) / (h * h * self.beta * (1 - self.af))
@@ -64,8 +65,10 @@ class GeneralizedAlpha:
         wp.copy(state.lam, ws.zeros_lam)
         wp.launch(step_kernels.begin_step, dim=m.batch, inputs=[state.frozen, state.lam, state.q],
                   outputs=[ws.active, ws.status, ws.iters, ws.lam, ws.q, ws.n_active, self._iters_first], device=dev)
+        tangent, ws.inertia_tangent = ws.inertia_tangent, "exact"  # one linear solve: the exact M (issue 16 item 6)
         assemble(m, ws, state, state.pose, ws.identity_tan, state.q, state.v, state.vdot, state.lam,
                  1.0, 0.0, 1.0, 0.0, acc_level=1)
+        ws.inertia_tangent = tangent
         linear_solve(m, ws, self.options.linear_solver)
         wp.launch(step_kernels.newton_update, dim=(m.batch, m.n),
                   inputs=[ws.active, ws.sol, wp.float64(1.0), wp.float64(1.0), wp.float64(0.0), wp.float64(1.0), m.nq],

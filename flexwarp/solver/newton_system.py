@@ -10,6 +10,7 @@ from flexwarp.errors import InputError
 from flexwarp.kernels import (
     beam_element,
     beam_inertia_element,
+    beam_inertia_mass,
     follower_moment,
     joints,
     linear_solvers,
@@ -23,6 +24,9 @@ from flexwarp.solver.workspace import Workspace, block_array, zero
 
 # issue 16: element-kernel variants, chosen by ws.element_kernel (absent: "default"; bench/gpu_round2.py sets it)
 ELEMENT_KERNELS = {"default": beam_element.beam_elements, "columns": beam_element.beam_elements_cols}
+# issue 16 item 6: consistent-inertia tangents, chosen by ws.inertia_tangent (absent: "exact"; SolverOptions sets it)
+INERTIA_KERNELS = {"exact": beam_inertia_element.beam_inertia_consistent,
+                   "mass_gyro": beam_inertia_mass.beam_inertia_mass_gyro}
 
 
 def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, lam, res_scale, k_scale, m_scale,
@@ -54,7 +58,7 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
                               model.moment_comp, ws.active, state.moment_input, state.load_factor, f(res_scale)],
                       outputs=[ws.eres], device=dev)
         if model.inertia == "consistent":
-            wp.launch(beam_inertia_element.beam_inertia_consistent, dim=(model.n_elem, b),
+            wp.launch(INERTIA_KERNELS[getattr(ws, "inertia_tangent", "exact")], dim=(model.n_elem, b),
                       inputs=[model.elem_node, model.elem_length, model.elem_mass, g, ws.active, pose, tan, v, vdot,
                               f(res_scale), f(k_scale), f(m_scale), f(c_scale)],
                       outputs=[ws.eres, ws.ediag, ws.offd], device=dev)

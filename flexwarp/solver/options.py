@@ -38,6 +38,11 @@ SOLVER_FIELDS = (
     Field("coordinates", "choice", "", "nodal", choices=("nodal", "joint"),
           doc="nodal: every body a node on SE(3), joints by multipliers; joint: a tree of rigid bodies stepped on "
               "its joint coordinates (Sec. 15; refused for any beam, loop or multi-coordinate joint)"),
+    # issue 16 item 6: the consistent inertia's iteration-matrix tangent
+    Field("inertia_tangent", "choice", "", "exact", choices=("exact", "mass_gyro"),
+          doc="consistent inertia's iteration-matrix tangent: exact (mass, velocity and gravity tangents) or "
+              "mass_gyro (mass matrix and the gyroscopic tangent of the interpolated velocity: ~4x cheaper per "
+              "iteration, same residual, results equal to the Newton tolerance; kernels/beam_inertia_mass.py)"),
 )
 """SolverOptions' fields, declared once: scene files ([solver]) and sweep configs read the same declarations."""
 
@@ -60,6 +65,7 @@ class SolverOptions:
     linear_solver: str = "auto"
     use_graphs: bool = True
     coordinates: str = "nodal"
+    inertia_tangent: str = "exact"  # issue 16 item 6
 
     def __post_init__(self):
         if isinstance(self.dt, np.floating):
