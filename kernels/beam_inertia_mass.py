@@ -6,15 +6,18 @@ evaluated without 6x6 matrices: with y = T^-1(d) dv, x = sig d and T* = sig T(x)
 
     T* z = sig T(x) (T^-1(d) z),        sum_k w_k T*_k^T r_k = T^-1(d)^T sum_k w_k sig_k T(x_k)^T r_k,
 
-so T(x) is only applied to vectors. The iteration matrix gets, instead of M(d) and the velocity tangent C_T:
-  - M(d) = int Q^T M_cs Q ds at 3 Gauss points (exact for a straight element, d_W = 0, where Q is quadratic in s;
-    relative quadrature error ~3e-5 at 1 rad of bending per element), from the 3x3 blocks of T(x);
-  - the gyroscopic tangent of the linearly interpolated velocity, d/dv of -int N^T hat(N v)^T M_cs N v ds with
-    N = [(1 - s) I, s I]: the Qdot v part of C_T and the lever-arm (hat(d)) terms of Q in it are left out;
-  - no gravity tangent (weight O(beta h^2 |g| / length) against M).
-C_T weighs O(h |omega|) against M in the iteration matrix (c_scale / m_scale = gamma h), so this quasi-Newton matrix
-converges like the full one on the two-link cases (bench/RESULTS.md); converged states move within the Newton
-tolerance. GeneralizedAlpha.initialize (one linear solve with M) and solve_static use the full kernel.
+so T(x) is only applied to vectors. The iteration matrix gets, in place of M(d) and the velocity tangent C_T
+(inertia_tangent):
+  - M(d) = int Q^T M_cs Q ds at 3 Gauss points (exact for an unbent element, d_W = 0, where the integrand is of
+    degree 4 in s; ~1e-6 of max |M| at 0.7 rad between the two nodes, tests/test_inertia_tangent.py);
+  - the gyroscopic part of C_T, C_g = -int Q^T G(Q v) Q ds, G = d/dv [hat(v)^T M_cs v], at the same points; the
+    part from Qdot v (bilinear in ddot and v, small while the element deforms slowly) is left out;
+  - no gravity tangent (weight O(beta h^2 |g| / length) against M);
+both in one pass over the 3 points (m_scale M_cs - c_scale G, then Q^T (.) Q in 3x3 blocks).
+C_T weighs O(h |omega|) against M in the iteration matrix (c_scale / m_scale = gamma h), and its gyroscopic part
+is most of it: this quasi-Newton matrix takes the same Newton iterations as the full one on the two-link and
+tumbling-beam cases (bench/RESULTS.md); converged states move within the Newton tolerance.
+GeneralizedAlpha.initialize (one linear solve with M) and solve_static keep the full kernel.
 """
 import numpy as np
 import warp as wp
@@ -127,48 +130,21 @@ def inertia_residual(d: vec6d, ti: mat66d, length: wp.float64, mcs: mat66d, va: 
 
 
 @wp.func
-def mass_tangent(d: vec6d, ti: mat66d, length: wp.float64, mcs: mat66d):
-    """M(d) = int Q^T M_cs Q ds at 3 Gauss points (exact for d_W = 0: the integrand is then of degree 4 in s):
-    M_bb = T^-1^T [int sig^2 T^T M_cs T] T^-1, M_ab = M_cs [int sig T]
-    T^-1 - M_bb, M_aa = L M_cs - M_ab - M_ab^T - M_bb. Returns m_aa, m_ab, m_bb (m_ba = m_ab^T)."""
-    m11 = lie.block(mcs, 0, 0)
-    m12 = lie.block(mcs, 0, 1)
-    m21 = lie.block(mcs, 1, 0)
-    m22 = lie.block(mcs, 1, 1)
-    a11 = wp.mat33d()  # int sig^2 T^T M_cs T (symmetric: blocks 11, 12, 22)
-    a12 = wp.mat33d()
-    a22 = wp.mat33d()
-    sw = wp.mat33d()  # int sig T_W, int sig T_UW
-    suw = wp.mat33d()
-    for k in range(3):
-        sig = GAUSS3_S[k]
-        wl = GAUSS3_W[k] * length
-        x = sig * d
-        p2 = wp.dot(lie.ang(x), lie.ang(x))
-        _, bx = lie.coef_alpha_beta(p2)
-        k3, k4 = lie.coef_k3k4(p2)
-        tw, tuw = tse3_blocks(x, lie.HALF * bx, lie.coef_b2(p2), k3, k4)
-        # M_cs T = [[m11 T_W, m11 T_UW + m12 T_W], [m21 T_W, m21 T_UW + m22 T_W]]; T^T (M_cs T) is symmetric
-        x12 = m11 * tuw + m12 * tw
-        s2 = wl * sig * sig
-        twt = wp.transpose(tw)
-        a11 = a11 + s2 * (twt * (m11 * tw))
-        a12 = a12 + s2 * (twt * x12)
-        a22 = a22 + s2 * (wp.transpose(tuw) * x12 + twt * (m21 * tuw + m22 * tw))
-        sw = sw + (wl * sig) * tw
-        suw = suw + (wl * sig) * tuw
-    # T^-1 = [[P, R], [0, P]]: M_bb = T^-1^T A T^-1 (symmetric) and M_cs S T^-1, S = [[sw, suw], [0, sw]], in blocks
-    p = lie.block(ti, 0, 0)
-    rr = lie.block(ti, 0, 1)
-    pt = wp.transpose(p)
-    x12 = a11 * rr + a12 * p
-    x22 = wp.transpose(a12) * rr + a22 * p
-    b12 = pt * x12
-    m_bb = lie.blocks66(pt * (a11 * p), b12, wp.transpose(b12), wp.transpose(rr) * x12 + pt * x22)
-    y1 = sw * p
-    y2 = sw * rr + suw * p
-    m_ab = lie.blocks66(m11 * y1, m11 * y2 + m12 * y1, m21 * y1, m21 * y2 + m22 * y1) - m_bb
-    return length * mcs - m_ab - wp.transpose(m_ab) - m_bb, m_ab, m_bb
+def mul_tri(x: mat66d, a: wp.mat33d, b: wp.mat33d):
+    """x [[a, b], [0, a]] in 3x3 blocks."""
+    x11 = lie.block(x, 0, 0)
+    x21 = lie.block(x, 1, 0)
+    return lie.blocks66(x11 * a, x11 * b + lie.block(x, 0, 1) * a, x21 * a, x21 * b + lie.block(x, 1, 1) * a)
+
+
+@wp.func
+def tri_t_mul(a: wp.mat33d, b: wp.mat33d, x: mat66d):
+    """[[a, b], [0, a]]^T x in 3x3 blocks."""
+    at = wp.transpose(a)
+    bt = wp.transpose(b)
+    x11 = lie.block(x, 0, 0)
+    x12 = lie.block(x, 0, 1)
+    return lie.blocks66(at * x11, at * x12, bt * x11 + at * lie.block(x, 1, 0), bt * x12 + at * lie.block(x, 1, 1))
 
 
 @wp.func
@@ -183,15 +159,46 @@ def gyro_matrix(m11: wp.mat33d, m12: wp.mat33d, m21: wp.mat33d, m22: wp.mat33d, 
 
 
 @wp.func
-def gyroscopic_tangent(length: wp.float64, m11: wp.mat33d, m12: wp.mat33d, m21: wp.mat33d, m22: wp.mat33d,
-                       va: vec6d, vb: vec6d):
-    """d/dv of -int N^T hat(v)^T M_cs v ds with v = N [v_A; v_B] linearly interpolated, N = [(1 - s) I, s I]
-    (the gyroscopic part of C_T with Q replaced by N). The integrand is linear in v: c_aa = -L G(v_A/4 + v_B/12),
-    c_ab = c_ba = -L G((v_A + v_B)/12), c_bb = -L G(v_A/12 + v_B/4), G = gyro_matrix. Returns c_aa, c_ab, c_bb."""
-    q = length / wp.float64(12.0)
-    s = q * (va + vb)
-    return (-gyro_matrix(m11, m12, m21, m22, s + (lie.TWO * q) * va), -gyro_matrix(m11, m12, m21, m22, s),
-            -gyro_matrix(m11, m12, m21, m22, s + (lie.TWO * q) * vb))
+def inertia_tangent(d: vec6d, ti: mat66d, length: wp.float64, mcs: mat66d, va: vec6d, y: vec6d,
+                    m_scale: wp.float64, c_scale: wp.float64):
+    """m_scale M(d) + c_scale C_g with M = int Q^T M_cs Q ds and C_g = -int Q^T G(Q v) Q ds the gyroscopic part of
+    C_T (G = gyro_matrix; the Qdot v part left out), 3 Gauss points (exact for M when d_W = 0, integrand of degree 4).
+    With X = m_scale M_cs - c_scale G and T* = sig T(x) T^-1:
+    K_bb = int T*^T X T*, K_ab = int X T* - K_bb, K_ba = int T*^T X - K_bb,
+    K_aa = int X - K_ab - K_ba - K_bb (Q_A = I - T*), products in the 3x3 blocks of T* = [[a, c], [0, a]].
+    y = T^-1 (v_B - v_A). Returns k_aa, k_ab, k_ba, k_bb."""
+    m11 = lie.block(mcs, 0, 0)
+    m12 = lie.block(mcs, 0, 1)
+    m21 = lie.block(mcs, 1, 0)
+    m22 = lie.block(mcs, 1, 1)
+    p = lie.block(ti, 0, 0)
+    rr = lie.block(ti, 0, 1)
+    sx = mat66d()
+    k_ab = mat66d()  # int X T*, then minus K_bb
+    k_ba = mat66d()  # int T*^T X, then minus K_bb
+    k_bb = mat66d()
+    for k in range(3):
+        sig = GAUSS3_S[k]
+        wl = GAUSS3_W[k] * length
+        x = sig * d
+        p2 = wp.dot(lie.ang(x), lie.ang(x))
+        _, bx = lie.coef_alpha_beta(p2)
+        k3, k4 = lie.coef_k3k4(p2)
+        b2 = lie.coef_b2(p2)
+        hb = lie.HALF * bx
+        tw, tuw = tse3_blocks(x, hb, b2, k3, k4)
+        a = sig * (tw * p)  # T* = sig T(x) T^-1 = [[a, c], [0, a]]
+        c = sig * (tw * rr + tuw * p)
+        v = va + sig * tse3_apply(x, y, hb, b2, k3, k4)  # Q v
+        xm = wl * (m_scale * mcs - c_scale * gyro_matrix(m11, m12, m21, m22, v))
+        xt = mul_tri(xm, a, c)
+        sx = sx + xm
+        k_ab = k_ab + xt
+        k_ba = k_ba + tri_t_mul(a, c, xm)
+        k_bb = k_bb + tri_t_mul(a, c, xt)
+    k_ab = k_ab - k_bb
+    k_ba = k_ba - k_bb
+    return sx - k_ab - k_ba - k_bb, k_ab, k_ba, k_bb
 
 
 @wp.kernel
@@ -217,7 +224,7 @@ def beam_inertia_mass_gyro(
     offd_io: wp.array2d(dtype=mat66d),
 ):
     """As beam_inertia_element.beam_inertia_consistent (same arguments and residual), with the iteration-matrix
-    inertia tangent m_scale M(d) + c_scale C_gyro of the module docstring (k_scale and tan_in unused)."""
+    inertia tangent m_scale M(d) + c_scale C_g of inertia_tangent (k_scale and tan_in unused)."""
     e, b = wp.tid()
     if active_in[b] == 0:
         return
@@ -234,12 +241,10 @@ def beam_inertia_mass_gyro(
     ti = lie.se3_tan_inv(d)
     fa, fb = inertia_residual(d, ti, length, mcs, va, vb, read6(vdot_in, b, ra), read6(vdot_in, b, rb),
                               wp.transpose(lie.rot(ha)) * gravity)
-    m_aa, m_ab, m_bb = mass_tangent(d, ti, length, mcs)
-    c_aa, c_ab, c_bb = gyroscopic_tangent(length, lie.block(mcs, 0, 0), lie.block(mcs, 0, 1), lie.block(mcs, 1, 0),
-                                          lie.block(mcs, 1, 1), va, vb)
+    k_aa, k_ab, k_ba, k_bb = inertia_tangent(d, ti, length, mcs, va, ti * (vb - va), m_scale, c_scale)
     eres_io[2 * e, b] = eres_io[2 * e, b] + res_scale * fa
     eres_io[2 * e + 1, b] = eres_io[2 * e + 1, b] + res_scale * fb
-    ediag_io[2 * e, b] = ediag_io[2 * e, b] + m_scale * m_aa + c_scale * c_aa
-    ediag_io[2 * e + 1, b] = ediag_io[2 * e + 1, b] + m_scale * m_bb + c_scale * c_bb
-    offd_io[2 * e, b] = offd_io[2 * e, b] + m_scale * m_ab + c_scale * c_ab
-    offd_io[2 * e + 1, b] = offd_io[2 * e + 1, b] + m_scale * wp.transpose(m_ab) + c_scale * c_ab
+    ediag_io[2 * e, b] = ediag_io[2 * e, b] + k_aa
+    ediag_io[2 * e + 1, b] = ediag_io[2 * e + 1, b] + k_bb
+    offd_io[2 * e, b] = offd_io[2 * e, b] + k_ab
+    offd_io[2 * e + 1, b] = offd_io[2 * e + 1, b] + k_ba

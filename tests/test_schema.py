@@ -174,7 +174,8 @@ BAD_OPTIONS = [("dt", -0.01, "a positive number [s]"), ("dt", 2e3, "a number in 
                ("max_iter", 2.0, "an integer"), ("atol", 0.0, "a positive number [m, rad]"),
                ("rtol", -1e-9, "a number >= 0"), ("scaled", 1, "true or false"),
                ("linear_solver", "lu", "one of ['auto', 'structured', 'dense']"),
-               ("use_graphs", "yes", "true or false"), ("coordinates", "minimal", "one of ['nodal', 'joint']")]
+               ("use_graphs", "yes", "true or false"), ("coordinates", "minimal", "one of ['nodal', 'joint']"),
+               ("inertia_tangent", "mass", "one of ['exact', 'mass_gyro']")]  # issue 16 item 6
 
 
 @pytest.mark.parametrize("name,value,expect", BAD_OPTIONS, ids=[f"{b[0]}={b[1]!r}" for b in BAD_OPTIONS])
