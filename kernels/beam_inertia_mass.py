@@ -13,7 +13,8 @@ so T(x) is only applied to vectors. The iteration matrix gets, in place of M(d) 
   - the gyroscopic part of C_T, C_g = -int Q^T G(Q v) Q ds, G = d/dv [hat(v)^T M_cs v], at the same points; the
     part from Qdot v (bilinear in ddot and v, small while the element deforms slowly) is left out;
   - no gravity tangent (weight O(beta h^2 |g| / length) against M);
-both in one pass over the 3 points (m_scale M_cs - c_scale G, then Q^T (.) Q in 3x3 blocks).
+both in one pass over the 3 points (m_scale M_cs - c_scale G, then Q^T (.) Q in 3x3 blocks), at the first Newton
+iteration of a step only (ws.iters = 0; also the first of a retried solve) and kept for its later iterations.
 C_T weighs O(h |omega|) against M in the iteration matrix (c_scale / m_scale = gamma h), and its gyroscopic part
 is most of it: this quasi-Newton matrix takes the same Newton iterations as the full one on the two-link and
 tumbling-beam cases (bench/RESULTS.md); converged states move within the Newton tolerance.
@@ -214,6 +215,7 @@ def beam_inertia_mass_gyro(
     tan_in: wp.array2d(dtype=mat66d),
     v_in: wp.array2d(dtype=wp.float64),
     vdot_in: wp.array2d(dtype=wp.float64),
+    iters_in: wp.array(dtype=int),
     res_scale: wp.float64,
     k_scale: wp.float64,
     m_scale: wp.float64,
@@ -222,9 +224,11 @@ def beam_inertia_mass_gyro(
     eres_io: wp.array2d(dtype=vec6d),
     ediag_io: wp.array2d(dtype=mat66d),
     offd_io: wp.array2d(dtype=mat66d),
+    tangent_io: wp.array2d(dtype=mat66d),
 ):
-    """As beam_inertia_element.beam_inertia_consistent (same arguments and residual), with the iteration-matrix
-    inertia tangent m_scale M(d) + c_scale C_g of inertia_tangent (k_scale and tan_in unused)."""
+    """As beam_inertia_element.beam_inertia_consistent (same residual), with the iteration-matrix inertia tangent
+    m_scale M(d) + c_scale C_g of inertia_tangent (k_scale and tan_in unused), evaluated at the first Newton
+    iteration of a step (iters_in[b] == 0) and kept in tangent_io (4 n_elem, B) for the later ones."""
     e, b = wp.tid()
     if active_in[b] == 0:
         return
@@ -241,7 +245,16 @@ def beam_inertia_mass_gyro(
     ti = lie.se3_tan_inv(d)
     fa, fb = inertia_residual(d, ti, length, mcs, va, vb, read6(vdot_in, b, ra), read6(vdot_in, b, rb),
                               wp.transpose(lie.rot(ha)) * gravity)
-    k_aa, k_ab, k_ba, k_bb = inertia_tangent(d, ti, length, mcs, va, ti * (vb - va), m_scale, c_scale)
+    if iters_in[b] == 0:
+        k_aa, k_ab, k_ba, k_bb = inertia_tangent(d, ti, length, mcs, va, ti * (vb - va), m_scale, c_scale)
+        tangent_io[4 * e, b] = k_aa
+        tangent_io[4 * e + 1, b] = k_ab
+        tangent_io[4 * e + 2, b] = k_ba
+        tangent_io[4 * e + 3, b] = k_bb
+    k_aa = tangent_io[4 * e, b]
+    k_ab = tangent_io[4 * e + 1, b]
+    k_ba = tangent_io[4 * e + 2, b]
+    k_bb = tangent_io[4 * e + 3, b]
     eres_io[2 * e, b] = eres_io[2 * e, b] + res_scale * fa
     eres_io[2 * e + 1, b] = eres_io[2 * e + 1, b] + res_scale * fb
     ediag_io[2 * e, b] = ediag_io[2 * e, b] + k_aa

@@ -1,8 +1,9 @@
 """SolverOptions.inertia_tangent = "mass_gyro" (issue 16 item 6; kernels/beam_inertia_mass.py): the consistent
 inertia's residual equals the exact kernel's to round-off, its mass tangent equals finite differences of that residual
 in vdot (to the 3-point quadrature error of a bent element), its mass and velocity tangents equal independent NumPy
-quadratures of their definitions, and runs with it agree with the exact-tangent runs to the Newton
-tolerance (against a run converged far below it) on the flexible two-link and on a free tumbling beam."""
+quadratures of their definitions and are kept from the first Newton iteration of a step, and runs with it agree with
+the exact-tangent runs to the Newton tolerance (against a run converged far below it) on the flexible two-link and on
+a free tumbling beam."""
 from pathlib import Path
 
 import numpy as np
@@ -100,6 +101,25 @@ def test_tangents_equal_numpy_quadrature_of_their_definitions(rng, device):
     # against the exact C_T, which also has the Qdot v part: close, not equal
     _, c_exact = evaluate(model, state, "exact", pose, v, vdot, (1.0, 0.0, 0.0, 1.0))
     assert 1e-4 < np.abs(c_fast - c_exact).max() / np.abs(c_exact).max() < 0.5
+
+
+def test_tangent_is_kept_from_the_first_iteration_of_a_step(rng, device):
+    """ws.iters > 0: the residual is the current one, the inertia tangent the one stored at iteration 0."""
+    b = free_beam(gravity=(0.0, 0.0, 0.0))
+    model, state = b.finalize(device=device)
+    ev = Evaluator(model, state)
+    ev.ws.inertia_tangent = "mass_gyro"
+    scales = (1.0, 0.0, 1.0, 0.1)
+    pose_a, _ = jittered_state(b, model, rng)
+    pose_b, _ = jittered_state(b, model, rng)
+    v, vdot = rng.normal(size=model.nq), rng.normal(size=model.nq)
+    r_b, m_b = ev.eval(pose_b, np.zeros(1), v, vdot, np.zeros(1), scales)
+    _, m_a = ev.eval(pose_a, np.zeros(1), 2 * v, vdot, np.zeros(1), scales)
+    ev.ws.iters.fill_(1)
+    r_b1, m_b1 = ev.eval(pose_b, np.zeros(1), v, vdot, np.zeros(1), scales)
+    np.testing.assert_array_equal(r_b1, r_b)
+    np.testing.assert_array_equal(m_b1, m_a)
+    assert np.abs(m_a - m_b).max() > 1e-3 * np.abs(m_b).max()
 
 
 def run(builder, dt, steps, tangent, device, **opts):

@@ -57,11 +57,18 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
                       inputs=[model.elem_length, model.moment_elem, model.moment_start, model.moment_input,
                               model.moment_comp, ws.active, state.moment_input, state.load_factor, f(res_scale)],
                       outputs=[ws.eres], device=dev)
-        if model.inertia == "consistent":
-            wp.launch(INERTIA_KERNELS[getattr(ws, "inertia_tangent", "exact")], dim=(model.n_elem, b),
+        if model.inertia == "consistent" and getattr(ws, "inertia_tangent", "exact") == "exact":
+            wp.launch(INERTIA_KERNELS["exact"], dim=(model.n_elem, b),
                       inputs=[model.elem_node, model.elem_length, model.elem_mass, g, ws.active, pose, tan, v, vdot,
                               f(res_scale), f(k_scale), f(m_scale), f(c_scale)],
                       outputs=[ws.eres, ws.ediag, ws.offd], device=dev)
+        elif model.inertia == "consistent":  # issue 16 item 6: SolverOptions.inertia_tangent = "mass_gyro"
+            if getattr(ws, "inertia_cache", None) is None:  # the tangent kept from a step's first iteration
+                ws.inertia_cache = block_array((4 * model.n_elem, b), mat66d, dev)
+            wp.launch(INERTIA_KERNELS[ws.inertia_tangent], dim=(model.n_elem, b),
+                      inputs=[model.elem_node, model.elem_length, model.elem_mass, g, ws.active, pose, tan, v, vdot,
+                              ws.iters, f(res_scale), f(k_scale), f(m_scale), f(c_scale)],
+                      outputs=[ws.eres, ws.ediag, ws.offd, ws.inertia_cache], device=dev)
     if model.contact is not None:  # contact (issue 13): line contacts into the element slots
         contact.assemble_elements(model, ws, pose, tan, v, res_scale, k_scale, c_scale)
     wp.launch(nodes.nodes, dim=(model.n_node, b),

@@ -40,9 +40,10 @@ SOLVER_FIELDS = (
               "its joint coordinates (Sec. 15; refused for any beam, loop or multi-coordinate joint)"),
     # issue 16 item 6: the consistent inertia's iteration-matrix tangent
     Field("inertia_tangent", "choice", "", "exact", choices=("exact", "mass_gyro"),
-          doc="consistent inertia's iteration-matrix tangent: exact (mass, velocity and gravity tangents) or "
-              "mass_gyro (mass matrix and the gyroscopic tangent of the interpolated velocity: ~4x cheaper per "
-              "iteration, same residual, results equal to the Newton tolerance; kernels/beam_inertia_mass.py)"),
+          doc="consistent inertia's iteration-matrix tangent: exact (mass, velocity and gravity tangents at every "
+              "iteration) or mass_gyro (mass matrix and the gyroscopic velocity tangent, from a step's first "
+              "iteration: same residual, results equal to the Newton tolerance, about 2.7x cheaper step; "
+              "kernels/beam_inertia_mass.py)"),
 )
 """SolverOptions' fields, declared once: scene files ([solver]) and sweep configs read the same declarations."""
 
