@@ -31,7 +31,7 @@ METRICS = {
     "launch__registers_per_thread": "regs",
 }
 UNIT = {"byte": 1, "Kbyte": 1e3, "Mbyte": 1e6, "Gbyte": 1e9, "nsecond": 1e-9, "usecond": 1e-6, "msecond": 1e-3,
-        "second": 1, "inst": 1, "register/thread": 1, "": 1}
+        "second": 1, "ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1, "inst": 1, "register/thread": 1, "": 1}
 PEAK_BW, PEAK_FP64 = 3.35e12, 33.5e12
 HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -47,7 +47,10 @@ def parse(text):
         q = METRICS.get(r["Metric Name"])
         if q is None:
             continue
-        v = float(r["Metric Value"].replace(",", "")) * UNIT.get(r["Metric Unit"], 1)
+        if r["Metric Unit"] not in UNIT:  # a unit read as 1 would scale the whole table silently
+            raise ValueError(f"ncu log: metric {r['Metric Name']} has unit {r['Metric Unit']!r}, not one of "
+                             f"{sorted(UNIT)}")
+        v = float(r["Metric Value"].replace(",", "")) * UNIT[r["Metric Unit"]]
         if q == "regs":
             per[name][q] = v
         else:
@@ -89,15 +92,17 @@ def main(argv=None) -> int:
     p.add_argument("--inertia", default="lumped")
     p.add_argument("--ncu", default="ncu")
     p.add_argument("--out", default=os.path.join(HERE, "out", "ncu_account.md"))
+    p.add_argument("--from-csv", help="re-render the table of an earlier run's ncu CSV log (no profiling)")
     a = p.parse_args(argv)
-    log = a.out + ".csv"
+    log = a.from_csv or a.out + ".csv"
     cmd = [a.ncu, "--csv", "--profile-from-start", "off", "--clock-control", "none", "--print-units", "base",
            "--log-file", log, "--metrics", ",".join(METRICS), sys.executable, os.path.join(HERE, "profile_step.py"),
            "--device", "cuda:0", "--model", a.model, "--batch", str(a.batch), "--dt", str(a.dt),
            "--steps", str(a.steps),
            "--inertia", a.inertia, "--ncu-range", "--out", a.out + ".profile.md"]
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True)
+    if not a.from_csv:
+        subprocess.run(cmd, check=True)
     per = parse(open(log).read())
     body, tot = table(per, a.batch, a.steps)
     from flexwarp.provenance import git_commit
@@ -108,9 +113,10 @@ def main(argv=None) -> int:
             "replay); per inst-step = divided by batch x steps.\n\n")
     text = head + body + "\n"
     print(text)
-    os.makedirs(os.path.dirname(a.out), exist_ok=True)
-    with open(a.out, "w") as f:
-        f.write(text)
+    from flexwarp.io.atomic import write_text
+
+    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
+    write_text(a.out, text)
     return 0
 
 

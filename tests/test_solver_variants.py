@@ -279,3 +279,25 @@ def test_swap_inverse_in_a_pivot_tie(device):
         assert np.abs(inv - want).max() < 1e-13 * np.abs(want).max()
     if wp.get_device(device).is_cpu:  # the emulation's bits (no fused multiply-adds)
         assert not np.array_equal(ref[0], swap[0])
+
+
+def test_gpu_auto_variants(device):
+    """linear_solver "auto" on a CUDA device takes the column-wise element kernel and the swap-pivot solve (issue 16);
+    on the CPU the default kernels stay. Run here with the GPU's choice forced: equal to the default to round-off."""
+    b, hd = two_link(model="FF", elements=10)
+    model, state = b.finalize(batch=2, device=device)
+    sim = GeneralizedAlpha(model, SolverOptions(dt=1e-3))
+    on_gpu = wp.get_device(device).is_cuda
+    assert (getattr(sim.ws, "auto_structured", None) == "structured_swap") == on_gpu
+    assert (getattr(sim.ws, "element_kernel", "default") == "columns") == on_gpu
+    sim.ws.element_kernel, sim.ws.auto_structured = "columns", "structured_swap"
+    sim.initialize(state)
+    for _ in range(30):
+        sim.step(state)
+    assert (state.status.numpy() == 0).all()
+    q = np.concatenate([state.pose.numpy().reshape(2, -1), state.q.numpy(), state.v.numpy()], axis=1)
+    tip0, q0, it0 = _run("structured", device)
+    np.testing.assert_allclose(tip_positions(state, hd), tip0, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(q, q0, atol=1e-12, rtol=0)
+    np.testing.assert_array_equal(state.newton_iters.numpy(), it0)
+    assert np.abs(tip0 - _run("structured", device, steps=1)[0]).max() > 1e-4  # the arm moved

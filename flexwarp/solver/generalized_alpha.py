@@ -39,6 +39,12 @@ class GeneralizedAlpha:
         warn_undamped_constraints(options, model.n_joint)  # issue 17
         self.ws = Workspace(model)
         self.ws.inertia_tangent = options.inertia_tangent  # issue 16 item 6: newton_system.INERTIA_KERNELS
+        if options.linear_solver == "auto" and wp.get_device(model.device).is_cuda:
+            # issue 16: on a GPU "auto" takes the variants measured fastest there (bench/RESULTS.md, H100: 1.2x on
+            # FF5/FF10), with the same values to round-off: the column-wise element kernel and the structured solve
+            # with the pivot rows exchanged at compile-time indices (the same partial pivoting, kept in registers)
+            self.ws.element_kernel = "columns"
+            self.ws.auto_structured = "structured_swap"
         self.am, self.af, self.gamma, self.beta = alpha_coefficients(options.rho_inf)
         h = options.dt
         self.beta_p = (1 - self.am) / (h * h * self.beta * (1 - self.af))

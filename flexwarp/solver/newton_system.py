@@ -121,6 +121,8 @@ def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
     """Newton step S x = -r of every active instance: structured elimination when the beam graph is a forest
     ("auto"), else (or "dense") the dense LU reference."""
     method = _prepare_structured(model, ws, method)
+    if method == "auto" and ws.plan is not None:  # the device's structured variant, if one is set (GeneralizedAlpha)
+        method = getattr(ws, "auto_structured", "auto")
     if method == "dense" or ws.plan is None:
         mat = dense_matrix(model, ws)
         wp.launch(linear_solvers.dense_solve, dim=model.batch, inputs=[ws.active, ws.resid, mat.transpose((1, 2, 0))],
