@@ -23,7 +23,7 @@ from flexwarp.io.atomic import check_writable, savefig, write_text
 from flexwarp.labels import parse_label
 from flexwarp.provenance import device_name, git_commit
 from flexwarp.scenes import tip_positions, two_link
-from flexwarp.solver import GeneralizedAlpha, SolverOptions
+from flexwarp.solver import SolverOptions, make_solver
 
 OUT_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "out")
 WARM_STEPS = 2  # eager step (compile/load) + graph capture, then a replay
@@ -47,9 +47,9 @@ def build(name, batch, device, inertia="lumped"):
     return model, state, hd
 
 
-def run_case(name, dt, batch, steps, device, rho_inf, inertia="lumped"):
+def run_case(name, dt, batch, steps, device, rho_inf, inertia="lumped", coordinates="nodal"):
     model, state, hd = build(name, batch, device, inertia)
-    sim = GeneralizedAlpha(model, SolverOptions(dt=dt, rho_inf=rho_inf))
+    sim = make_solver(model, SolverOptions(dt=dt, rho_inf=rho_inf, coordinates=coordinates))
     t0 = time.perf_counter()
     sim.initialize(state)
     for _ in range(WARM_STEPS):
@@ -62,16 +62,16 @@ def run_case(name, dt, batch, steps, device, rho_inf, inertia="lumped"):
     wp.synchronize_device(device)
     wall = time.perf_counter() - t0
     ok = int((state.status.numpy() == 0).sum())
-    mem = arrays_bytes(model, state, sim.ws) / batch
+    mem = arrays_bytes(model, state, getattr(sim, "ws", sim)) / batch  # JointCoordinates: its own arrays
     return dict(model=name, inertia=inertia, elements=parse_label(name).elements, dt=dt, batch=batch, steps=steps,
                 wall=wall, warm=warm, rate=batch * steps / wall, us_step=wall / steps * 1e6,
                 iters=float(state.newton_iters.numpy().mean()), ok=ok, mem_kb=mem / 1024,
                 tip=tip_positions(state, hd), total_steps=steps + WARM_STEPS)
 
 
-def cpu_reference(name, dt, n_steps, rho_inf, inertia="lumped"):
+def cpu_reference(name, dt, n_steps, rho_inf, inertia="lumped", coordinates="nodal"):
     model, state, hd = build(name, 1, "cpu", inertia)
-    sim = GeneralizedAlpha(model, SolverOptions(dt=dt, rho_inf=rho_inf))
+    sim = make_solver(model, SolverOptions(dt=dt, rho_inf=rho_inf, coordinates=coordinates))
     sim.initialize(state)
     for _ in range(n_steps):
         sim.step(state)
@@ -81,7 +81,8 @@ def cpu_reference(name, dt, n_steps, rho_inf, inertia="lumped"):
 def header(a, devname):
     return (f"### bench_step: {devname}, commit {git_commit()}, warp {wp.__version__}, {time.strftime('%Y-%m-%d')}\n\n"
             f"two-link arm, models {a.models}, h {a.dt} s, batches {a.batches}, rho_inf {a.rho_inf}, {a.steps} timed "
-            f"steps after {WARM_STEPS} warm-up steps (first = compile/load + graph capture), float64"
+            f"steps after {WARM_STEPS} warm-up steps (first = compile/load + graph capture), float64, "
+            f"{a.coordinates} coordinates"
             f"{inertia_note(a)}.\n\n"
             "| model | dt [s] | batch | instance-steps/s | us/step | warm-up [s] | Newton it | ok | "
             "mem/instance [KiB] | max |tip - CPU| [m] |\n"
@@ -101,6 +102,8 @@ def parse_args(argv):
     p.add_argument("--steps", type=int, default=20, help="timed steps per case")
     p.add_argument("--rho-inf", type=float, default=0.5, help="spectral radius at infinite frequency")
     p.add_argument("--inertia", default="lumped", help="comma-separated: lumped, consistent")
+    p.add_argument("--coordinates", choices=("nodal", "joint"), default="nodal",
+                   help="SolverOptions.coordinates (joint: rigid models only, e.g. RR)")
     p.add_argument("--check", action="store_true", help="compare the tips with a CPU single-instance run")
     p.add_argument("--out", help="markdown table to write (default bench/out/bench_step_<device>.md)")
     p.add_argument("--time-budget", type=float, default=1e9, help="stop starting new cases after this many s")
@@ -127,12 +130,12 @@ def main(argv=None):
         for dt, inertia, batch in cases(a):
             if time.perf_counter() - start > a.time_budget:
                 break
-            r = run_case(name, dt, batch, a.steps, a.device, a.rho_inf, inertia)
+            r = run_case(name, dt, batch, a.steps, a.device, a.rho_inf, inertia, a.coordinates)
             err = "-"
             if a.check:
                 key = (name, dt, inertia)
                 if key not in refs:
-                    refs[key] = cpu_reference(name, dt, r["total_steps"], a.rho_inf, inertia)
+                    refs[key] = cpu_reference(name, dt, r["total_steps"], a.rho_inf, inertia, a.coordinates)
                 err = f"{np.abs(r['tip'] - refs[key]).max():.1e}"
             label = name if inertia == "lumped" else f"{name} c"
             line = (f"| {label} | {dt:g} | {batch} | {r['rate']:.4g} | {r['us_step']:.1f} | {r['warm']:.2f} | "
