@@ -163,10 +163,12 @@ def _check_run_input(dt, t_end, batch):
 
 
 def run(model="FF", elements=None, dt=1e-2, t_end=DEFAULT_T_END, drive="rest-to-rest", rho_inf=DEFAULT_RHO_INF,
-        batch=1, device="cpu", inertia="lumped", progress=False, max_iter=25, coordinates="nodal") -> TwoLinkResult:
+        batch=1, device="cpu", inertia="lumped", progress=False, max_iter=25, coordinates="nodal",
+        inertia_tangent="exact") -> TwoLinkResult:
     """Simulates `batch` identical two-link arms and records tip and joint angles at every step. model: a label
     (RR, RF, FR, FF, optionally with the element count, e.g. FF10); elements: per flexible link (None: the label's);
-    coordinates: "nodal" (GeneralizedAlpha) or "joint" (RR only: flexwarp.solver.rigid_tree, formulation Sec. 15)."""
+    coordinates: "nodal" (GeneralizedAlpha) or "joint" (RR only: flexwarp.solver.rigid_tree, formulation Sec. 15);
+    inertia_tangent: SolverOptions.inertia_tangent (consistent inertia: "exact" or the cheaper "mass_gyro")."""
     from flexwarp.drive_law import drive_law
 
     _check_run_input(dt, t_end, batch)
@@ -174,7 +176,7 @@ def run(model="FF", elements=None, dt=1e-2, t_end=DEFAULT_T_END, drive="rest-to-
     spec = TwoLinkSpec(model=lab.kinds, elements=lab.elements, drive=drive, inertia=inertia)
     builder, hd = two_link(spec)
     n_steps = int(round(t_end / dt))
-    opts = SolverOptions(dt=dt, rho_inf=rho_inf, max_iter=max_iter)
+    opts = SolverOptions(dt=dt, rho_inf=rho_inf, max_iter=max_iter, inertia_tangent=inertia_tangent)
     warmup = _warm_up(builder, opts, batch, device, coordinates)
     model_, state = builder.finalize(batch=batch, device=device)
     sim = GeneralizedAlpha(model_, opts) if coordinates == "nodal" else make_solver(model_, opts, coordinates)
