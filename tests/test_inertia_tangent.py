@@ -176,3 +176,25 @@ def test_option_is_validated_and_read_from_scene_files():
         load_scene(text.replace("[solver]\n", '[solver]\ninertia_tangent = "massgyro"\n'), check=False)
     msg = str(e.value)
     assert "\n" not in msg and "solver.inertia_tangent" in msg and "'massgyro'" in msg
+
+
+def test_two_link_command_line_inertia_tangent(tmp_path, device, capsys):
+    """`flexwarp two-link --inertia consistent --inertia-tangent mass_gyro`: the tips of the exact-tangent run to the
+    Newton tolerance, the same Newton iterations; refused with --study in one line."""
+    from flexwarp.cli import EXIT_INPUT, EXIT_OK, main
+
+    runs = {}
+    for tangent in ("exact", "mass_gyro"):
+        out = tmp_path / f"{tangent}.npz"
+        assert main(["two-link", "--model", "FF2", "--inertia", "consistent", "--inertia-tangent", tangent, "--dt",
+                     "1e-2", "--t-end", "1", "--quiet", "--device", device, "--out", str(out)]) == EXIT_OK
+        runs[tangent] = np.load(out)
+    tip = runs["exact"]["tip"]
+    assert np.ptp(tip[0, :, 2]) > 1e-2  # the arm moved
+    np.testing.assert_allclose(runs["mass_gyro"]["tip"], tip, atol=1e-7, rtol=0)
+    assert abs(runs["mass_gyro"]["newton_iters"].mean() - runs["exact"]["newton_iters"].mean()) < 0.1
+    capsys.readouterr()
+    assert main(["two-link", "--study", "--inertia-tangent", "mass_gyro", "--out-dir", str(tmp_path / "s")]) \
+        == EXIT_INPUT
+    err = capsys.readouterr().err.strip()
+    assert "--inertia-tangent belongs to one run" in err and "\n" not in err
