@@ -35,6 +35,32 @@ def config(a) -> dict:
                             payload=dict(dist="lognormal", median=0.5, sigma=0.3)))
 
 
+def cpu_topology() -> str:
+    """Logical CPUs, the ones this process may use, physical cores (distinct (package, core id) in /proc/cpuinfo)
+    and the cgroup CPU quota, where the OS tells them: what bounds N workers on a host."""
+    parts = [f"{os.cpu_count()} logical CPUs"]
+    if hasattr(os, "sched_getaffinity"):
+        parts.append(f"{len(os.sched_getaffinity(0))} usable")
+    try:
+        cores, pkg = set(), "0"
+        for line in open("/proc/cpuinfo"):
+            key, _, val = line.partition(":")
+            if key.strip() == "physical id":
+                pkg = val.strip()
+            elif key.strip() == "core id":
+                cores.add((pkg, val.strip()))
+        if cores:
+            parts.append(f"{len(cores)} physical cores")
+    except OSError:
+        pass
+    try:
+        quota, period = open("/sys/fs/cgroup/cpu.max").read().split()[:2]
+        parts.append("no cgroup CPU quota" if quota == "max" else f"cgroup quota {int(quota) / int(period):g} CPUs")
+    except (OSError, ValueError):
+        pass
+    return ", ".join(parts)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--workers", default="1,2", help="comma list of worker counts (1 = in-process threads)")
@@ -69,7 +95,7 @@ def main(argv=None) -> int:
             isteps = a.samples * round(a.t_end / a.dt)
             rows.append(f"| {n}{' (threads)' if n == 1 else ''} | {wall:.2f} | {isteps / wall:.4g} | "
                         f"{base / wall:.2f}x | {base / wall / n:.2f} | {load:.2f} | identical |")
-    head = (f"### sweep workers: {device_name('cpu')}, {os.cpu_count()} cores, commit {git_commit()}, "
+    head = (f"### sweep workers: {device_name('cpu')}, {cpu_topology()}, commit {git_commit()}, "
             f"{time.strftime('%Y-%m-%d')}\n\n{a.samples} samples of {a.model} (h = {a.dt:g} s, t_end = {a.t_end:g} s, "
             f"chunk {a.chunk}), fastest of {a.repeats}; load = 1-min load average when the run started.\n\n"
             "| workers | wall [s] | instance-steps/s | speed-up | per worker | load | results.csv vs first |\n"
