@@ -166,8 +166,8 @@ def test_option_is_validated_and_read_from_scene_files():
     with pytest.raises(InputError) as e:
         SolverOptions(dt=0.01, inertia_tangent="fast")
     assert str(e.value) == "SolverOptions.inertia_tangent: expected one of ['exact', 'mass_gyro'], got 'fast'"
-    assert SolverOptions(dt=0.01).inertia_tangent == "exact"
-    assert INERTIA_KERNELS["exact"] is beam_inertia_element.beam_inertia_consistent  # the default is today's
+    assert SolverOptions(dt=0.01).inertia_tangent == "mass_gyro"  # the default since session 5
+    assert INERTIA_KERNELS["exact"] is beam_inertia_element.beam_inertia_consistent  # the full tangent: the old kernel
     text = (Path(__file__).resolve().parents[1] / "examples" / "scenes" / "two_link.toml").read_text()
     assert "[solver]\n" in text
     _, _, spec = load_scene(text.replace("[solver]\n", '[solver]\ninertia_tangent = "mass_gyro"\n'), check=False)

@@ -33,9 +33,9 @@ def add_arguments(p):
     one.add_argument("--dt", type=float, default=1e-2, help="time step h [s]")
     one.add_argument("--t-end", type=float, default=tl.DEFAULT_T_END, help="simulated time [s] (2 pi: the paper's)")
     one.add_argument("--inertia", choices=["lumped", "consistent"], default="lumped", help="beam inertia")
-    one.add_argument("--inertia-tangent", choices=["exact", "mass_gyro"], default="exact",
-                     help="iteration-matrix tangent of the consistent inertia: exact, or mass_gyro (same residual and "
-                          "results to the Newton tolerance, 1.3-1.5x the lumped cost instead of 3-4x)")
+    one.add_argument("--inertia-tangent", choices=["exact", "mass_gyro"], default=None,
+                     help="iteration-matrix tangent of the consistent inertia: mass_gyro (default; 1.3-1.5x the lumped "
+                          "cost) or exact (3-4x; same residual, results equal to the Newton tolerance)")
     one.add_argument("--coordinates", choices=["nodal", "joint"], default="nodal",
                      help="nodal SE(3) frames with joint multipliers, or joint coordinates (RR only; formulation "
                           "Sec. 15)")
@@ -87,7 +87,7 @@ def _check(args):
         steps = _steps(args.steps)
         if getattr(args, "coordinates", "nodal") != "nodal":
             raise InputError("--coordinates belongs to one run (the study runs every model on nodal coordinates)")
-        if getattr(args, "inertia_tangent", "exact") != "exact":
+        if getattr(args, "inertia_tangent", None) is not None:
             raise InputError("--inertia-tangent belongs to one run (the study runs the lumped inertia)")
     else:
         if args.resume:
@@ -118,7 +118,7 @@ def run(args) -> int:
     res = two_link.run(args.model, args.elements, dt=args.dt, t_end=args.t_end, drive=args.drive,
                        rho_inf=args.rho_inf, batch=args.batch, device=args.device, inertia=args.inertia,
                        progress=not args.quiet, coordinates=args.coordinates,
-                       inertia_tangent=args.inertia_tangent)
+                       **({"inertia_tangent": args.inertia_tangent} if args.inertia_tangent else {}))
     if args.out:
         res.save(args.out)
     if args.plot:

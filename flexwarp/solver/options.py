@@ -39,11 +39,11 @@ SOLVER_FIELDS = (
           doc="nodal: every body a node on SE(3), joints by multipliers; joint: a tree of rigid bodies stepped on "
               "its joint coordinates (Sec. 15; refused for any beam, loop or multi-coordinate joint)"),
     # issue 16 item 6: the consistent inertia's iteration-matrix tangent
-    Field("inertia_tangent", "choice", "", "exact", choices=("exact", "mass_gyro"),
-          doc="consistent inertia's iteration-matrix tangent: exact (mass, velocity and gravity tangents at every "
-              "iteration) or mass_gyro (mass matrix and the gyroscopic velocity tangent, from a step's first "
-              "iteration: same residual, results equal to the Newton tolerance, about 2.7x cheaper step; "
-              "kernels/beam_inertia_mass.py)"),
+    Field("inertia_tangent", "choice", "", "mass_gyro", choices=("exact", "mass_gyro"),
+          doc="consistent inertia's iteration-matrix tangent: mass_gyro (mass matrix and the gyroscopic velocity "
+              "tangent, from a step's first iteration; formulation (2.11a), kernels/beam_inertia_mass.py) or exact "
+              "(mass, velocity and gravity tangents at every iteration): same residual, results equal to the Newton "
+              "tolerance, the mass_gyro step about 2.7x cheaper"),
 )
 """SolverOptions' fields, declared once: scene files ([solver]) and sweep configs read the same declarations."""
 
@@ -66,7 +66,7 @@ class SolverOptions:
     linear_solver: str = "auto"
     use_graphs: bool = True
     coordinates: str = "nodal"
-    inertia_tangent: str = "exact"  # issue 16 item 6
+    inertia_tangent: str = "mass_gyro"  # issue 16 item 6
 
     def __post_init__(self):
         if isinstance(self.dt, np.floating):
