@@ -103,7 +103,11 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     if not a.from_csv:
         subprocess.run(cmd, check=True)
-    per = parse(open(log).read())
+    try:
+        per = parse(open(log).read())
+    except (OSError, ValueError) as e:
+        print(f"ncu_account: {log}: {e}", file=sys.stderr)
+        return 2
     body, tot = table(per, a.batch, a.steps)
     from flexwarp.provenance import git_commit
 
