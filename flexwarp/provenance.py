@@ -9,9 +9,11 @@ _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def git_commit(short: bool = True) -> str:
-    """Commit of the checkout flexwarp runs from ("+dirty" if it has changes), else $FLEXWARP_COMMIT (set it where
-    the tree travels without .git, as on the device machine), else "unknown"."""
-    fallback = os.environ.get("FLEXWARP_COMMIT", "unknown")
+    """$FLEXWARP_COMMIT where it is set (a copied tree, as on the device machine, can carry a .git of another
+    commit), else the commit of the checkout flexwarp runs from ("+dirty" if it has changes), else "unknown"."""
+    if os.environ.get("FLEXWARP_COMMIT"):
+        return os.environ["FLEXWARP_COMMIT"]
+    fallback = "unknown"
     try:
         rev = subprocess.run(["git", "rev-parse", "--short" if short else "--verify", "HEAD"], cwd=_ROOT,
                              capture_output=True, text=True, timeout=10)

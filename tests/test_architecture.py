@@ -151,3 +151,4 @@ def test_nothing_reaches_into_bench_through_sys_path():
             if re.search(r"sys\.path\.(insert|append)", text) or re.search(r"^\s*(from|import) bench", text, re.M):
                 bad.append(str(p.relative_to(ROOT)))
     assert [b for b in bad if b != "tests/test_architecture.py"] == []
+
