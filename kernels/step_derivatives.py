@@ -9,7 +9,7 @@ from flexwarp.kernels.joint_stiffness import NLOC, joint_force_column
 from flexwarp.kernels.joints import joint_coords, joint_residual, node_pose
 from flexwarp.kernels.lie import mat63d, mat66d
 
-wp.set_module_options({"enable_backward": False})
+wp.set_module_options({"enable_backward": False, "max_unroll": 1})  # sm_90: 22 s of NVRTC, not 30 min
 
 
 
