@@ -9,7 +9,7 @@ from flexwarp.kernels.codes import DriveKind
 from flexwarp.kernels.joint_stiffness import NLOC, joint_force_column
 from flexwarp.kernels.lie import mat63d, mat66d, vec6d
 
-wp.set_module_options({"enable_backward": False})
+wp.set_module_options({"enable_backward": False, "max_unroll": 1})  # sm_90: 20 s of NVRTC, not > 6 min
 
 
 @wp.kernel
