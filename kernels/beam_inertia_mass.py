@@ -25,7 +25,7 @@ import warp as wp
 
 from flexwarp.kernels import lie
 from flexwarp.kernels.arrays import read6
-from flexwarp.kernels.consistent_inertia import GAUSS_S, GAUSS_W, tan_dir_apply, tan_dir_coefs
+from flexwarp.kernels.consistent_inertia import GAUSS_S, GAUSS_W, tan_dir_apply, tan_dir_coefs, tuw_apply
 from flexwarp.kernels.lie import mat66d, vec6d
 
 wp.set_module_options({"enable_backward": False, "max_unroll": 1})
@@ -36,17 +36,6 @@ def tw_apply(w: wp.vec3d, z: wp.vec3d, hb: wp.float64, b2: wp.float64):
     """T_W z = z - (beta/2) W x z + b2 W x (W x z) (Sec. 1.4); T_W^T z with hb -> -hb."""
     wz = wp.cross(w, z)
     return z - hb * wz + b2 * wp.cross(w, wz)
-
-
-@wp.func
-def tuw_apply(u: wp.vec3d, w: wp.vec3d, z: wp.vec3d, hb: wp.float64, b2: wp.float64, k3: wp.float64, k4: wp.float64):
-    """T_UW z (Sec. 1.4); T_UW^T z with hb -> -hb, k3 -> -k3."""
-    wz = wp.cross(w, z)
-    return (
-        -hb * wp.cross(u, z)
-        + b2 * (wp.cross(u, wz) + wp.cross(w, wp.cross(u, z)))
-        + wp.dot(w, u) * (k3 * wz + k4 * wp.cross(w, wz))
-    )
 
 
 @wp.func

@@ -59,15 +59,14 @@ def coef_k5k6(p2: wp.float64):
 
 
 @wp.func
-def _tuw_apply(
-    a: wp.vec3d, w: wp.vec3d, z: wp.vec3d, beta: wp.float64, b2: wp.float64, k3: wp.float64, k4: wp.float64
-):
-    """T_UW+(a, W) z (Sec. 1.4); also = D_W T_SO3(W)[a] z, since d(beta/2)/dphi/phi = -k3, db2/dphi/phi = k4."""
+def tuw_apply(u: wp.vec3d, w: wp.vec3d, z: wp.vec3d, hb: wp.float64, b2: wp.float64, k3: wp.float64, k4: wp.float64):
+    """T_UW+(u, W) z (Sec. 1.4), hb = beta/2; T_UW^T z with hb -> -hb, k3 -> -k3; also = D_W T_SO3(W)[u] z, since
+    d(beta/2)/dphi/phi = -k3, db2/dphi/phi = k4."""
     wz = wp.cross(w, z)
     return (
-        -(lie.HALF * beta) * wp.cross(a, z)
-        + b2 * (wp.cross(a, wz) + wp.cross(w, wp.cross(a, z)))
-        + wp.dot(w, a) * (k3 * wz + k4 * wp.cross(w, wz))
+        -hb * wp.cross(u, z)
+        + b2 * (wp.cross(u, wz) + wp.cross(w, wp.cross(u, z)))
+        + wp.dot(w, u) * (k3 * wz + k4 * wp.cross(w, wz))
     )
 
 
@@ -125,11 +124,12 @@ def tan_dir_apply(
     w = lie.ang(x)
     zu = lie.lin(z)
     zw = lie.ang(z)
+    hb = lie.HALF * beta
     # DT_SO3(W)[b] = T_UW+(b, W); D T_UW+ [a, b] = T_UW+(a, W) + D_W T_UW+(U, W)[b]
-    tb_zw = _tuw_apply(lie.ang(y), w, zw, beta, b2, k3, k4)
+    tb_zw = tuw_apply(lie.ang(y), w, zw, hb, b2, k3, k4)
     top = (
-        _tuw_apply(lie.ang(y), w, zu, beta, b2, k3, k4)
-        + _tuw_apply(lie.lin(y), w, zw, beta, b2, k3, k4)
+        tuw_apply(lie.ang(y), w, zu, hb, b2, k3, k4)
+        + tuw_apply(lie.lin(y), w, zw, hb, b2, k3, k4)
         + _dtuw_apply(u, w, lie.ang(y), zw, b2, k3, k4, k5, k6)
     )
     return lie.twist(top, tb_zw)
@@ -143,6 +143,7 @@ def tan_dir(x: vec6d, y: vec6d, z: vec6d):
     B = T_UW+(y_U, W) + D_W T_UW+(U, W)[y_W]; J(x, z) columns: [T_UW+(e, W) z_W; 0] along U and
     [T_UW+(e, W) z_U + D_W T_UW+(U, W)[e] z_W; T_UW+(e, W) z_W] along W (18 3-vector applications, not 48)."""
     beta, b2, k3, k4, k5, k6 = tan_dir_coefs(x)
+    hb = lie.HALF * beta
     u = lie.lin(x)
     w = lie.ang(x)
     yu = lie.lin(y)
@@ -154,10 +155,10 @@ def tan_dir(x: vec6d, y: vec6d, z: vec6d):
     for k in range(3):
         e = wp.vec3d()
         e[k] = lie.ONE
-        a = _tuw_apply(yw, w, e, beta, b2, k3, k4)
-        bc = _tuw_apply(yu, w, e, beta, b2, k3, k4) + _dtuw_apply(u, w, yw, e, b2, k3, k4, k5, k6)
-        t_zw = _tuw_apply(e, w, zw, beta, b2, k3, k4)
-        top = _tuw_apply(e, w, zu, beta, b2, k3, k4) + _dtuw_apply(u, w, e, zw, b2, k3, k4, k5, k6)
+        a = tuw_apply(yw, w, e, hb, b2, k3, k4)
+        bc = tuw_apply(yu, w, e, hb, b2, k3, k4) + _dtuw_apply(u, w, yw, e, b2, k3, k4, k5, k6)
+        t_zw = tuw_apply(e, w, zw, hb, b2, k3, k4)
+        top = tuw_apply(e, w, zu, hb, b2, k3, k4) + _dtuw_apply(u, w, e, zw, b2, k3, k4, k5, k6)
         for i in range(3):
             m_dir[i, k] = a[i]
             m_dir[i, 3 + k] = bc[i]
