@@ -288,8 +288,8 @@ def test_gpu_auto_variants(device):
     model, state = b.finalize(batch=2, device=device)
     sim = GeneralizedAlpha(model, SolverOptions(dt=1e-3))
     on_gpu = wp.get_device(device).is_cuda
-    assert (getattr(sim.ws, "auto_structured", None) == "structured_swap") == on_gpu
-    assert (getattr(sim.ws, "element_kernel", "default") == "columns") == on_gpu
+    assert (sim.ws.auto_structured == "structured_swap") == on_gpu
+    assert (sim.ws.element_kernel == "columns") == on_gpu
     sim.ws.element_kernel, sim.ws.auto_structured = "columns", "structured_swap"
     sim.initialize(state)
     for _ in range(30):

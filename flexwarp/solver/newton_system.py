@@ -22,9 +22,9 @@ from flexwarp.model import Model, State
 from flexwarp.solver.elimination import elimination_plan
 from flexwarp.solver.workspace import Workspace, block_array, zero
 
-# issue 16: element-kernel variants, chosen by ws.element_kernel (absent: "default"; bench/gpu_round2.py sets it)
+# issue 16: element-kernel variants, chosen by ws.element_kernel (GeneralizedAlpha and bench/gpu_round2.py set it)
 ELEMENT_KERNELS = {"default": beam_element.beam_elements, "columns": beam_element.beam_elements_cols}
-# issue 16 item 6: consistent-inertia tangents, chosen by ws.inertia_tangent (absent: "exact"; SolverOptions sets it)
+# issue 16 item 6: consistent-inertia tangents, chosen by ws.inertia_tangent (GeneralizedAlpha sets it)
 INERTIA_KERNELS = {"exact": beam_inertia_element.beam_inertia_consistent,
                    "mass_gyro": beam_inertia_mass.beam_inertia_mass_gyro}
 
@@ -41,7 +41,7 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
         zero(arr)
     g = wp.vec3d(*model.gravity)
     if model.n_elem:
-        wp.launch(ELEMENT_KERNELS[getattr(ws, "element_kernel", "default")], dim=(model.n_elem, b),
+        wp.launch(ELEMENT_KERNELS[ws.element_kernel], dim=(model.n_elem, b),
                   inputs=[model.elem_node, model.elem_length, model.elem_d0, model.elem_stiffness, model.rest_start,
                           model.rest_input, model.rest_comp, int(model.n_strain_input > 0), ws.active, pose, tan,
                           state.strain_input, state.load_factor, f(res_scale), f(k_scale)],
@@ -57,13 +57,13 @@ def assemble(model: Model, ws: Workspace, state: State, pose, tan, q, v, vdot, l
                       inputs=[model.elem_length, model.moment_elem, model.moment_start, model.moment_input,
                               model.moment_comp, ws.active, state.moment_input, state.load_factor, f(res_scale)],
                       outputs=[ws.eres], device=dev)
-        if model.inertia == "consistent" and getattr(ws, "inertia_tangent", "exact") == "exact":
+        if model.inertia == "consistent" and ws.inertia_tangent == "exact":
             wp.launch(INERTIA_KERNELS["exact"], dim=(model.n_elem, b),
                       inputs=[model.elem_node, model.elem_length, model.elem_mass, g, ws.active, pose, tan, v, vdot,
                               f(res_scale), f(k_scale), f(m_scale), f(c_scale)],
                       outputs=[ws.eres, ws.ediag, ws.offd], device=dev)
         elif model.inertia == "consistent":  # issue 16 item 6: SolverOptions.inertia_tangent = "mass_gyro"
-            if getattr(ws, "inertia_cache", None) is None:  # the tangent kept from a step's first iteration
+            if ws.inertia_cache is None:  # the tangent kept from a step's first iteration
                 ws.inertia_cache = block_array((4 * model.n_elem, b), mat66d, dev)
             wp.launch(INERTIA_KERNELS[ws.inertia_tangent], dim=(model.n_elem, b),
                       inputs=[model.elem_node, model.elem_length, model.elem_mass, g, ws.active, pose, tan, v, vdot,
@@ -122,7 +122,7 @@ def linear_solve(model: Model, ws: Workspace, method: str = "auto"):
     ("auto"), else (or "dense") the dense LU reference."""
     method = _prepare_structured(model, ws, method)
     if method == "auto" and ws.plan is not None:  # the device's structured variant, if one is set (GeneralizedAlpha)
-        method = getattr(ws, "auto_structured", "auto")
+        method = ws.auto_structured
     if method == "dense" or ws.plan is None:
         mat = dense_matrix(model, ws)
         wp.launch(linear_solvers.dense_solve, dim=model.batch, inputs=[ws.active, ws.resid, mat.transpose((1, 2, 0))],

@@ -79,3 +79,8 @@ class Workspace:
         self.n_active = wp.zeros(1, dtype=int, device=dev)
         self.zeros_nq = z(b, model.nq)
         self.zeros_lam = z(b, max(model.nc, 1))
+        # kernel choices of the Newton loop (issue 16; GeneralizedAlpha sets them from SolverOptions and the device)
+        self.element_kernel = "default"  # newton_system.ELEMENT_KERNELS
+        self.auto_structured = "auto"  # the structured solve linear_solver "auto" takes ("auto" or a variant)
+        self.inertia_tangent = "exact"  # newton_system.INERTIA_KERNELS
+        self.inertia_cache = None  # (4 n_elem, B) 6x6 blocks of the "mass_gyro" tangent, allocated on first use
