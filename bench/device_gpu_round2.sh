@@ -3,12 +3,7 @@
 # element-kernel variant against the default, checked against the CPU (bench/gpu_round2.py). Table to $OUT.
 # BUDGET (s, default 330) stops starting new cases; the whole call takes about BUDGET + 30 s.
 set -u
-OUT=${OUT:-bench/out/device}
-mkdir -p "$OUT"
-ln -sfn ../kernels flexwarp/kernels 2>/dev/null
-export PYTHONPATH=$PWD:/tmp/site PYTHONUNBUFFERED=1 PYTHONDONTWRITEBYTECODE= PYTHONPYCACHEPREFIX=/tmp/pyc
-export FLEXWARP_COMMIT=${FLEXWARP_COMMIT:-unknown}
-nvidia-smi -L
+. "$(dirname "$0")/device_env.sh"
 echo "=== $(date -u +%T) gpu_round2"
 python3 bench/gpu_round2.py --device cuda:0 --time-budget "${BUDGET:-330}" --out "$OUT/gpu_round2.md"
 echo "=== $(date -u +%T) done"

@@ -8,12 +8,7 @@
 #     python bench/fill_cuda_cache.py --cache .gpucache --arch 90 -- $s; done
 # then on the GPU machine: WARP_CACHE_PATH=<carried copy of .gpucache> bash bench/device_issue16_rest.sh
 set -u
-OUT=${OUT:-bench/out/device}
-mkdir -p "$OUT"
-ln -sfn ../kernels flexwarp/kernels 2>/dev/null
-export PYTHONPATH=$PWD:/tmp/site PYTHONUNBUFFERED=1 PYTHONDONTWRITEBYTECODE= PYTHONPYCACHEPREFIX=/tmp/pyc
-export FLEXWARP_COMMIT=${FLEXWARP_COMMIT:-unknown}
-nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/card.txt"
+. "$(dirname "$0")/device_env.sh"
 log() { echo "=== $(date -u +%T) $*"; }
 log "gradients"
 timeout 150 python3 bench/bench_gradients.py --device cuda:0 --batches 1,4096 --steps 20 --repeat 1 --out "$OUT"
