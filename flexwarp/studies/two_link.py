@@ -162,13 +162,16 @@ def _check_run_input(dt, t_end, batch):
     check_option(BATCH, batch, "--batch")
 
 
+DEFAULT_INERTIA_TANGENT = solver_field("inertia_tangent").default
+
+
 def run(model="FF", elements=None, dt=1e-2, t_end=DEFAULT_T_END, drive="rest-to-rest", rho_inf=DEFAULT_RHO_INF,
         batch=1, device="cpu", inertia="lumped", progress=False, max_iter=25, coordinates="nodal",
-        inertia_tangent="mass_gyro") -> TwoLinkResult:
+        inertia_tangent=DEFAULT_INERTIA_TANGENT) -> TwoLinkResult:
     """Simulates `batch` identical two-link arms and records tip and joint angles at every step. model: a label
     (RR, RF, FR, FF, optionally with the element count, e.g. FF10); elements: per flexible link (None: the label's);
     coordinates: "nodal" (GeneralizedAlpha) or "joint" (RR only: flexwarp.solver.rigid_tree, formulation Sec. 15);
-    inertia_tangent: SolverOptions.inertia_tangent (consistent inertia: the default "mass_gyro", or "exact")."""
+    inertia_tangent: SolverOptions.inertia_tangent (consistent inertia: "mass_gyro", its default, or "exact")."""
     from flexwarp.drive_law import drive_law
 
     _check_run_input(dt, t_end, batch)
